@@ -67,18 +67,35 @@ class SimulationResult(eqx.Module):
         return self.outputs[..., self.output_names.index(name)]
 
 
-def _scan_affine(phi, c, x0, method):
-    """x_{k+1} = Φ x_k + c_k for k = 0..N−1; returns x_0..x_N."""
-    if method == "scan":
+def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll):
+    """One sequential pass of the exact recursion, the input projection and the outputs in a
+    single product per step, `[x_{k+1}; y_k] = [[Φ, Γ₁−Γ₂, Γ₂], [C, D, 0]] [x_k; u⁺_k; u⁻_k]`.
+    Measured on a CPU, this beats both a separate skinny product over the whole record
+    (`(T, m) @ (m, n)`, slow in XLA) and several small products per step (each a kernel
+    launch). Returns `(x_k, y_k)` for `k = 0..T−1` and the state after the last step;
+    trajectories that are not used are removed by JAX's dead-code elimination."""
+    n = x0.shape[0]
+    step_matrix = jnp.concatenate(
+        [
+            jnp.concatenate([phi, g_start, g_end], axis=1),
+            jnp.concatenate([c, d, jnp.zeros_like(d)], axis=1),
+        ],
+        axis=0,
+    )
+    inputs = jnp.concatenate([u_start, u_end], axis=-1)
 
-        def step(x, ck):
-            x = phi @ x + ck
-            return x, x
+    def step(x, u):
+        r = step_matrix @ jnp.concatenate([x, u])
+        return r[:n], (x, r[n:])
 
-        _, xs = jax.lax.scan(step, x0, c)
-        return jnp.concatenate([x0[None], xs], axis=0)
-    # Parallel prefix over the affine maps x -> Φ_k x + c_k (associative composition).
-    n = c.shape[0]
+    x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
+    return xs, ys, x_end
+
+
+def _associative_scan(phi, forcing, x0):
+    """x_{k+1} = Φ x_k + c_k by a parallel prefix over the affine maps (for accelerators);
+    returns x_0..x_{N}."""
+    n = forcing.shape[0]
     phis = jnp.broadcast_to(phi, (n,) + phi.shape)
 
     def compose(first, second):
@@ -86,7 +103,7 @@ def _scan_affine(phi, c, x0, method):
         p2, c2 = second
         return p2 @ p1, jnp.einsum("...ij,...j->...i", p2, c1) + c2
 
-    p, cc = jax.lax.associative_scan(compose, (phis, c))
+    p, cc = jax.lax.associative_scan(compose, (phis, forcing))
     xs = jnp.einsum("kij,j->ki", p, x0) + cc
     return jnp.concatenate([x0[None], xs], axis=0)
 
@@ -166,19 +183,30 @@ def simulate_lti(
     max_steps: int | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
     jump_ts: Float[Array, " J"] | None = None,
+    unroll: int = 1,
 ) -> tuple[Float[Array, "T n"], Float[Array, "T p"], Bool[Array, ""]]:
     """Simulate `ẋ = A x + B u`, `y = C x + D u` on the uniform grid `ts`.
 
     `u_start[k]` is the input at the start of interval `[ts[k], ts[k+1]]` and `u_end[k]` its
     limit at the end (equal wherever the input is continuous); outputs use `u_start`.
+    `unroll` is passed to `lax.scan` on the exact path (more unrolling: fewer loop
+    iterations, longer compiles).
 
     **Returns:** `(states, outputs, success)`.
     """
     h = ts[1] - ts[0]
     if method == "exact":
         phi, g1, g2 = foh_discretisation(a, b, h)
-        forcing = u_start[:-1] @ g1.T + (u_end[:-1] - u_start[:-1]) @ g2.T
-        xs = _scan_affine(phi, forcing, x0, scan)
+        # Γ₁ u⁺ + Γ₂ (u⁻ − u⁺) = (Γ₁ − Γ₂) u⁺ + Γ₂ u⁻.
+        if scan == "scan":
+            xs, ys, x_end = _exact_scan(phi, g1 - g2, g2, c, d, u_start, u_end, x0, unroll)
+        elif scan == "associative":
+            forcing = u_start[:-1] @ (g1 - g2).T + u_end[:-1] @ g2.T
+            xs = _associative_scan(phi, forcing, x0)
+            ys = xs @ c.T + u_start @ d.T
+            x_end = xs[-1]
+        else:
+            raise ValueError(f"unknown scan {scan!r}; use 'scan' or 'associative'")
         success = jnp.asarray(True)
     elif method == "diffrax":
         u_of_t = piecewise_linear_input(ts, u_start, u_end)
@@ -191,9 +219,13 @@ def simulate_lti(
             adjoint=adjoint, jump_ts=jump_ts,
         )  # fmt: skip
         xs = sol.ys
+        ys = xs @ c.T + u_start @ d.T
+        x_end = xs[-1]
         success = sol.result == diffrax.RESULTS.successful
     else:
         raise ValueError(f"unknown method {method!r}; use 'exact' or 'diffrax'")
-    ys = xs @ c.T + u_start @ d.T
-    success = success & jnp.all(jnp.isfinite(xs)) & jnp.all(jnp.isfinite(ys))
+    # A non-finite state never becomes finite again in a linear recursion (NaN and inf spread
+    # through Φ), so the last state stands for the whole trajectory; checking it rather than
+    # every state lets unused state trajectories be dropped.
+    success = success & jnp.all(jnp.isfinite(x_end)) & jnp.all(jnp.isfinite(ys))
     return xs, ys, success
