@@ -5,6 +5,7 @@ reporting under vmap, gradients against finite differences and no recompiles."""
 import diffrax
 import equinox as eqx
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -161,3 +162,60 @@ def test_output_selection():
     np.testing.assert_array_equal(some["tyre_load"], full["tyre_load"])
     with pytest.raises(ValueError, match="unknown output channels"):
         simulate(car, road, outputs=["roll_rate"])
+
+
+def _central_differences(f, p, rel=1e-6):
+    """Central differences of a scalar f over each entry of the parameter vector p."""
+    g = np.zeros_like(p)
+    for i in range(p.size):
+        h = rel * abs(p[i])
+        up, down = p.copy(), p.copy()
+        up[i] += h
+        down[i] -= h
+        g[i] = (f(up) - f(down)) / (2 * h)
+    return g
+
+
+@pytest.mark.parametrize("checkpoint_segment", [None, 37])
+def test_gradient_with_respect_to_every_parameter_matches_finite_differences(
+    checkpoint_segment,
+):
+    """Every array field of the seed's half car (masses, inertia, stiffnesses, dampings, the
+    spring angle and the lever arms), through the exact path, optionally checkpointed."""
+    base = bgjax.example_half_car()
+    params, static = eqx.partition(base, eqx.is_inexact_array)
+    p0, unravel = jax.flatten_util.ravel_pytree(params)
+    assert p0.size == len(jax.tree.leaves(params)) >= 15
+    road = bgjax.wheel_inputs(
+        bgjax.iso8608_profile(jax.random.key(3), length=30.0, spacing=0.05, road_class="C",
+                              tracks=bgjax.IndependentTracks()),
+        10.0, layout="roll_half_car",
+    )  # fmt: skip
+
+    def loss(p):
+        car = eqx.combine(unravel(p), static)
+        ride = simulate(car, road, checkpoint_segment=checkpoint_segment)
+        return jnp.mean(ride.outputs**2)
+
+    grad = np.asarray(jax.jit(jax.grad(loss))(p0))
+    fd = _central_differences(jax.jit(loss), np.asarray(p0))
+    scale = np.abs(np.asarray(p0))
+    np.testing.assert_allclose(grad * scale, fd * scale, rtol=1e-5,
+                               atol=1e-7 * np.max(np.abs(fd * scale)))  # fmt: skip
+
+
+def test_checkpointing_gives_the_same_gradient_and_rejects_bad_segments():
+    road = wheel_inputs(cosine_bump(0.05, 2.0, start=1.0, road_length=12.0, spacing=0.02),
+                        10.0, layout="quarter_car")
+
+    def loss(k_s, segment):
+        car = bgjax.QuarterCar(**dict(QC, k_s=k_s))
+        return jnp.sum(simulate(car, road, checkpoint_segment=segment)["sprung_acceleration"] ** 2)
+
+    plain = jax.grad(loss)(20000.0, None)
+    for segment in (1, 50, 10_000):
+        np.testing.assert_allclose(jax.grad(loss)(20000.0, segment), plain, rtol=1e-12)
+    with pytest.raises(ValueError, match="checkpoint_segment must be a positive"):
+        loss(20000.0, 0)
+    with pytest.raises(ValueError, match="exact path only"):
+        simulate(bgjax.QuarterCar(**QC), road, method="diffrax", checkpoint_segment=10)

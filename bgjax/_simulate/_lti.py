@@ -67,13 +67,17 @@ class SimulationResult(eqx.Module):
         return self.outputs[..., self.output_names.index(name)]
 
 
-def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll):
+def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoint_segment):
     """One sequential pass of the exact recursion, the input projection and the outputs in a
     single product per step, `[x_{k+1}; y_k] = [[Φ, Γ₁−Γ₂, Γ₂], [C, D, 0]] [x_k; u⁺_k; u⁻_k]`.
     Measured on a CPU, this beats both a separate skinny product over the whole record
     (`(T, m) @ (m, n)`, slow in XLA) and several small products per step (each a kernel
     launch). Returns `(x_k, y_k)` for `k = 0..T−1` and the state after the last step;
-    trajectories that are not used are removed by JAX's dead-code elimination."""
+    trajectories that are not used are removed by JAX's dead-code elimination.
+
+    With `checkpoint_segment = L`, the record is scanned in segments of `L` samples whose
+    inner states reverse mode recomputes (`jax.checkpoint`) instead of storing: memory for a
+    gradient falls from `O(T)` to `O(T/L + L)` states, for one extra forward pass."""
     n = x0.shape[0]
     step_matrix = jnp.concatenate(
         [
@@ -88,7 +92,27 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll):
         r = step_matrix @ jnp.concatenate([x, u])
         return r[:n], (x, r[n:])
 
-    x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
+    if checkpoint_segment is None:
+        x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
+        return xs, ys, x_end
+    n_times, width = inputs.shape
+    length = int(checkpoint_segment)
+    if length < 1:
+        raise ValueError(f"checkpoint_segment must be a positive number of samples, got {length}")
+    n_segments = -(-n_times // length)
+    # Zero inputs pad the last segment; the padded steps only move the state on after the
+    # record ends (x_end serves the finiteness check, which they cannot change).
+    padded = jnp.concatenate(
+        [inputs, jnp.zeros((n_segments * length - n_times, width), inputs.dtype)], axis=0
+    ).reshape(n_segments, length, width)
+
+    @jax.checkpoint
+    def segment(x, u_segment):
+        return jax.lax.scan(step, x, u_segment, unroll=unroll)
+
+    x_end, (xs, ys) = jax.lax.scan(segment, x0, padded)
+    xs = xs.reshape(n_segments * length, n)[:n_times]
+    ys = ys.reshape(n_segments * length, ys.shape[-1])[:n_times]
     return xs, ys, x_end
 
 
@@ -184,13 +208,15 @@ def simulate_lti(
     adjoint: diffrax.AbstractAdjoint | None = None,
     jump_ts: Float[Array, " J"] | None = None,
     unroll: int = 1,
+    checkpoint_segment: int | None = None,
 ) -> tuple[Float[Array, "T n"], Float[Array, "T p"], Bool[Array, ""]]:
     """Simulate `ẋ = A x + B u`, `y = C x + D u` on the uniform grid `ts`.
 
     `u_start[k]` is the input at the start of interval `[ts[k], ts[k+1]]` and `u_end[k]` its
     limit at the end (equal wherever the input is continuous); outputs use `u_start`.
     `unroll` is passed to `lax.scan` on the exact path (more unrolling: fewer loop
-    iterations, longer compiles).
+    iterations, longer compiles); `checkpoint_segment` (exact path) trades one extra forward
+    pass for reverse-mode memory on long records, see [`bgjax.simulate`][].
 
     **Returns:** `(states, outputs, success)`.
     """
@@ -199,7 +225,9 @@ def simulate_lti(
         phi, g1, g2 = foh_discretisation(a, b, h)
         # Γ₁ u⁺ + Γ₂ (u⁻ − u⁺) = (Γ₁ − Γ₂) u⁺ + Γ₂ u⁻.
         if scan == "scan":
-            xs, ys, x_end = _exact_scan(phi, g1 - g2, g2, c, d, u_start, u_end, x0, unroll)
+            xs, ys, x_end = _exact_scan(
+                phi, g1 - g2, g2, c, d, u_start, u_end, x0, unroll, checkpoint_segment
+            )
         elif scan == "associative":
             forcing = u_start[:-1] @ (g1 - g2).T + u_end[:-1] @ g2.T
             xs = _associative_scan(phi, forcing, x0)

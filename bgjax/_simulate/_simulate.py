@@ -40,6 +40,7 @@ def simulate(
     atol: float = 1e-10,
     max_steps: int | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
+    checkpoint_segment: int | None = None,
     throw: bool = True,
 ) -> SimulationResult:
     """Simulate a ride over a road and return the model's named output channels.
@@ -62,11 +63,19 @@ def simulate(
     - `scan`: `"scan"` (sequential, best on a CPU) or `"associative"` (parallel prefix).
     - `solver`, `rtol`, `atol`, `max_steps`, `adjoint`: for `method="diffrax"` (default
       `Tsit5`; every road sample is a jump time, as the input's slope changes there).
+    - `checkpoint_segment`: for `method="exact"` and long records: scan in segments of this
+      many samples and let reverse mode recompute each segment's states instead of storing
+      them (memory `O(T/L + L)` instead of `O(T)` states, one extra forward pass). For
+      diffrax, pass `adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=...)`.
     - `throw`: raise when the solver fails or the result is not finite. In vmapped sweeps
       pass `throw=False` and read `result.success` per member.
 
     **Returns:** a [`bgjax.SimulationResult`][].
     """
+    if checkpoint_segment is not None and (isinstance(model, NonlinearHalfCar)
+                                           or method == "diffrax"):
+        raise ValueError("checkpoint_segment applies to the exact path only; for diffrax pass "
+                         "adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=...)")
     if isinstance(model, NonlinearHalfCar):
         if method == "exact":
             raise ValueError("the nonlinear-geometry half car has no exact path; use "
@@ -138,7 +147,7 @@ def simulate(
     xs, ys, success = simulate_lti(
         a, b_used, c, d_used, road.ts, u_start, u_end, x0,
         method=method, scan=scan, solver=solver, rtol=rtol, atol=atol,
-        max_steps=max_steps, adjoint=adjoint,
+        max_steps=max_steps, adjoint=adjoint, checkpoint_segment=checkpoint_segment,
     )  # fmt: skip
     if throw:
         ys = eqx.error_if(
