@@ -205,17 +205,22 @@ def test_gradient_with_respect_to_every_parameter_matches_finite_differences(
 
 
 def test_checkpointing_gives_the_same_gradient_and_rejects_bad_segments():
-    road = wheel_inputs(cosine_bump(0.05, 2.0, start=1.0, road_length=12.0, spacing=0.02),
+    road = wheel_inputs(cosine_bump(0.05, 2.0, start=1.0, road_length=6.0, spacing=0.02),
                         10.0, layout="quarter_car")
 
-    def loss(k_s, segment):
-        car = bgjax.QuarterCar(**dict(QC, k_s=k_s))
-        return jnp.sum(simulate(car, road, checkpoint_segment=segment)["sprung_acceleration"] ** 2)
+    @jax.jit
+    def gradients(k_s):
+        def loss(k_s, segment):
+            car = bgjax.QuarterCar(**dict(QC, k_s=k_s))
+            y = simulate(car, road, checkpoint_segment=segment)["sprung_acceleration"]
+            return jnp.sum(y**2)
 
-    plain = jax.grad(loss)(20000.0, None)
-    for segment in (1, 50, 10_000):
-        np.testing.assert_allclose(jax.grad(loss)(20000.0, segment), plain, rtol=1e-12)
+        return [jax.grad(loss)(k_s, segment) for segment in (None, 1, 47, 10_000)]
+
+    plain, *checkpointed = gradients(20000.0)
+    for g in checkpointed:
+        np.testing.assert_allclose(g, plain, rtol=1e-12)
     with pytest.raises(ValueError, match="checkpoint_segment must be a positive"):
-        loss(20000.0, 0)
+        simulate(bgjax.QuarterCar(**QC), road, checkpoint_segment=0)
     with pytest.raises(ValueError, match="exact path only"):
         simulate(bgjax.QuarterCar(**QC), road, method="diffrax", checkpoint_segment=10)
