@@ -25,7 +25,9 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._models import NonlinearHalfCar
 from .._simulate import simulate
+from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
 from ._parameters import ParameterSpace
 
@@ -124,6 +126,93 @@ def _band_matrix(n, dt, band):
     return keep
 
 
+# simulate() options that the nonlinear-geometry half car's path takes (fit calls it directly,
+# with checks=False, so that invalid trial parameters are failed evaluations, not errors).
+_NONLINEAR_OPTIONS = ("forces", "initial_state", "solver", "rtol", "atol", "max_steps",
+                      "adjoint", "throw")  # fmt: skip
+
+
+def _simulator(model, options: dict):
+    """`run(vehicle, road, channels) -> (outputs, success)` for the model's simulation path.
+
+    The nonlinear-geometry half car is simulated with `checks=False`: a trial point whose
+    parameters are invalid (a non-positive length, a geometry whose springs cannot carry the
+    body) reports `success = False` instead of raising inside the optimiser's loop."""
+    if not isinstance(model, NonlinearHalfCar):
+        def run(vehicle, road, channels):
+            res = simulate(vehicle, road, outputs=channels, **options)
+            return res.outputs, res.success
+
+        return run, options
+    options = dict(options)
+    method = options.pop("method", "auto")
+    if method not in ("auto", "diffrax"):
+        raise ValueError(f"the nonlinear-geometry half car is simulated with diffrax; "
+                         f"simulate_options method={method!r} does not apply")
+    options.pop("scan", None)  # simulate() ignores it for this model too
+    unknown = sorted(set(options) - set(_NONLINEAR_OPTIONS))
+    if unknown:
+        raise ValueError(f"simulate_options {unknown} do not apply to the nonlinear-geometry "
+                         f"half car; it takes {list(_NONLINEAR_OPTIONS)}")
+
+    def run(vehicle, road, channels):
+        res = simulate_nonlinear(vehicle, road, checks=False, **options)
+        rows = np.array([res.output_names.index(c) for c in channels], dtype=int)
+        return res.outputs[:, rows], res.success
+
+    return run, options
+
+
+def _value_and_jacobian(f, theta):
+    """`(f(θ), aux, ∂f/∂θ)` of `f(θ) -> (r, aux)` by forward mode, the primal computed once."""
+
+    def with_value(t):
+        r, aux = f(t)
+        return r, (r, aux)
+
+    jac, (r, aux) = jax.jacfwd(with_value, has_aux=True)(theta)
+    return r, aux, jac
+
+
+def _with_materialised_jacobian(f):
+    """`f(θ)` whose JVP materialises `∂f/∂θ` once, by forward mode, at the primal point.
+
+    Least-squares solvers linearise the residuals (`jax.linearize`) and then apply the
+    linearisation several times per step (the Jacobian's columns, the predicted reduction);
+    through a simulation's while loop each application would re-run the whole simulation, and
+    optimistix applies the linearisation of its first step to a zero-filled placeholder, which
+    runs the simulation on all-zero parameters (and raised "link length r1 must be positive"
+    through the geometry checks). With this rule the linearisation is the matrix `J`: one
+    simulation with its tangents per evaluation, and `J t` after that."""
+
+    @jax.custom_jvp
+    def g(theta):
+        return f(theta)[0]
+
+    @g.defjvp
+    def g_jvp(primals, tangents):
+        (theta,), (t,) = primals, tangents
+        r, _, jac = _value_and_jacobian(f, theta)
+        return r, jac @ t
+
+    return g
+
+
+def _check_modules(tree) -> None:
+    """Run the `__check_init__` of every equinox module in `tree` (which `eqx.tree_at`
+    bypasses): start values set by `starts` get the models' own clear errors."""
+    if isinstance(tree, eqx.Module):
+        for cls in type(tree).__mro__:
+            check = cls.__dict__.get("__check_init__")
+            if check is not None:
+                check(tree)
+        for name in getattr(tree, "__dataclass_fields__", {}):
+            _check_modules(getattr(tree, name, None))
+    elif isinstance(tree, list | tuple):
+        for item in tree:
+            _check_modules(item)
+
+
 def fit(
     model,
     runs: RideRun | Sequence[RideRun],
@@ -176,6 +265,7 @@ def fit(
     options["throw"] = False
     # Least squares builds forward-mode Jacobians; diffrax's default adjoint is reverse-only.
     options.setdefault("adjoint", diffrax.ForwardMode())
+    run_simulation, options = _simulator(model, options)
 
     # Per-channel scale (RMS of the measurement) and weight, fixed before fitting.
     scales = []
@@ -191,22 +281,31 @@ def fit(
     if band is not None:
         bands = [_band_matrix(r.measured.shape[0], float(r.ts[1] - r.ts[0]), band) for r in runs]
 
-    def residuals_of_physical(p):
+    def residuals_and_success(p):
         vehicle = space.apply(model, p)
-        out = []
+        out, success = [], []
         for i, r in enumerate(runs):
-            res = simulate(vehicle, r.road, outputs=r.channels, **options)
-            err = (res.outputs - r.measured) * scales[i][None, :]
-            # A failed simulation (a geometry that cannot assemble along the record, a solver
-            # that gave up) gets a large finite residual: the solver rejects the step instead of
-            # carrying NaN into the next one.
-            failed = ~res.success | ~jnp.all(jnp.isfinite(err))
+            outputs, ok = run_simulation(vehicle, r.road, r.channels)
+            err = (outputs - r.measured) * scales[i][None, :]
+            # A failed simulation (invalid trial parameters, a geometry that cannot assemble
+            # along the record, a solver that gave up) gets a large finite residual: the
+            # solver rejects the step instead of carrying NaN into the next one.
+            failed = ~ok | ~jnp.all(jnp.isfinite(err))
             err = jnp.where(failed, _FAILED_RESIDUAL, jnp.where(jnp.isfinite(err), err, 0.0))
             if bands is not None:
                 spec = jnp.fft.rfft(err, axis=0)[bands[i]] * np.sqrt(2.0)
                 err = jnp.concatenate([spec.real, spec.imag], axis=0)
             out.append(err.reshape(-1))
-        return jnp.concatenate(out)
+            success.append(~failed)
+        return jnp.concatenate(out), jnp.all(jnp.stack(success))
+
+    def residuals_of_physical(p):
+        return residuals_and_success(p)[0]
+
+    def residuals_with_success(theta):
+        return residuals_and_success(space.to_physical(theta))
+
+    least_squares_residuals = _with_materialised_jacobian(residuals_with_success)
 
     def residuals(theta, args):
         return residuals_of_physical(space.to_physical(theta))
@@ -216,8 +315,9 @@ def fit(
     is_least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
 
     def objective(theta, args):
-        r = residuals(theta, args)
-        return r if is_least_squares else 0.5 * jnp.sum(r**2)
+        if is_least_squares:
+            return least_squares_residuals(theta)
+        return 0.5 * jnp.sum(residuals(theta, args) ** 2)
 
     # Start values.
     p0 = space.initial_physical()
@@ -226,15 +326,23 @@ def fit(
     if starts is not None:
         theta_starts = []
         for s in starts:
-            trial = space.apply(model, jnp.asarray(p0))
-            trial = ParameterSpace(_with_values(trial, space, s), [q.path for q in
-                                                                   space.parameters])
-            theta_starts.append(np.asarray(space.to_theta(trial.initial_physical())))
+            trial = _with_values(space.apply(model, jnp.asarray(p0)), space, s)
+            # The model's own checks on the start values (tree_at bypasses them), then the
+            # transforms' ranges: a bad start is a clear error naming the parameter.
+            _check_modules(trial)
+            values = ParameterSpace(trial, [q.path for q in space.parameters])
+            theta = np.asarray(space.to_theta(values.initial_physical()))
+            _check_start_range(space, values.initial_physical(), theta)
+            theta_starts.append(theta)
     if n_starts > 1:
         key = jax.random.key(0) if key is None else key
         u = jax.random.uniform(key, (n_starts - 1, space.size), minval=-spread, maxval=spread)
-        extra = jax.vmap(lambda x: space.to_theta(jnp.asarray(p0) * jnp.exp(x)))(u)
-        theta_starts += list(np.asarray(extra))
+        extra = np.asarray(p0)[None, :] * np.exp(np.asarray(u))
+        # Random starts stay inside the bounds of bounded parameters.
+        lo, hi = _bounds_arrays(space)
+        margin = np.where(np.isfinite(hi - lo), 0.01 * (hi - lo), 0.0)
+        extra = np.clip(extra, (lo + margin)[None, :], (hi - margin)[None, :])
+        theta_starts += list(np.asarray(jax.vmap(space.to_theta)(jnp.asarray(extra))))
     theta_starts = jnp.asarray(np.stack(theta_starts))
 
     best = theta_starts[0]
@@ -248,7 +356,8 @@ def fit(
         best = theta_starts[int(np.argmin(losses))]
 
     theta, history, n_steps, converged, reason, jac_theta = _iterate(
-        solver, objective, best, max_steps, is_least_squares, residuals, progress
+        solver, objective, best, max_steps, is_least_squares, residuals_with_success, progress,
+        lambda theta: _start_failure(model, space, runs, options, theta),
     )
     p_hat = space.to_physical(theta)
     r = np.asarray(residuals_of_physical(p_hat))
@@ -319,15 +428,68 @@ def _with_values(model, space, values: Mapping[str, object]):
     return model
 
 
+def _bounds_arrays(space: ParameterSpace) -> tuple[np.ndarray, np.ndarray]:
+    """Per scalar parameter `(lo, hi)`, infinite where a parameter has no bounds."""
+    lo, hi = [], []
+    for p, n in zip(space.parameters, space.sizes):
+        b = p.bounds if p.bounds is not None else (-np.inf, np.inf)
+        lo += [b[0]] * n
+        hi += [b[1]] * n
+    return np.array(lo, dtype=float), np.array(hi, dtype=float)
+
+
+def _check_start_range(space: ParameterSpace, physical, theta) -> None:
+    """A start value outside its transform's range (bounds, or ≤ 0 for a positive parameter)
+    is a clear error naming the parameter."""
+    physical = np.asarray(physical)
+    for i in np.nonzero(~np.isfinite(np.asarray(theta)))[0]:
+        label = space.labels[i]
+        p = next(q for q in space.parameters if label.split("[")[0] == q.path)
+        need = f"inside the bounds {p.bounds}" if p.bounds is not None else (
+            "positive (it is fitted in log space)")
+        raise ValueError(f"start value of {label!r} ({physical[i]}) must be {need}")
+
+
+def _start_failure(model, space, runs, options, theta) -> str:
+    """The message for a start point whose simulation fails: the parameters, and for the
+    nonlinear-geometry half car the checked simulation's own reason."""
+    p = np.asarray(space.to_physical(theta))
+    values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(space.labels, p))
+    reason = "the solver failed or the outputs are not finite"
+    if isinstance(model, NonlinearHalfCar):
+        vehicle = space.apply(model, jnp.asarray(p))
+        opts = {k: v for k, v in options.items() if k != "throw"}
+        for r in runs:
+            try:
+                simulate_nonlinear(vehicle, r.road, throw=True, **opts).outputs.block_until_ready()
+            except Exception as e:  # the checked simulation's own message
+                reason = _error_message(e)
+                break
+    return (f"the simulation fails at the start values ({values}): {reason}. Start the fit "
+            "from values at which the model can be simulated")
+
+
+def _error_message(error: Exception) -> str:
+    """The message of a (run-time) error, without equinox's stack and debugging advice."""
+    lines = str(error).strip().splitlines()
+    marker = "EquinoxRuntimeError: "
+    for line in lines:
+        if marker in line:
+            return line.split(marker, 1)[1]
+    return lines[0] if lines else type(error).__name__
+
+
 def _run(solver, objective, theta0, is_least_squares, max_steps):
     if is_least_squares:
         return optx.least_squares(objective, solver, theta0, max_steps=max_steps, throw=False)
     return optx.minimise(objective, solver, theta0, max_steps=max_steps, throw=False)
 
 
-def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, progress):
+def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, progress,
+             start_failure):  # fmt: skip
     """Step the solver by hand, recording the loss after each iteration (a Python loop over
-    iterations, each one compiled once)."""
+    iterations, each one compiled once). `residuals(θ) -> (r, success)`; a start whose
+    simulation fails raises `ValueError(start_failure(θ))`."""
 
     def fn(theta, args):
         return objective(theta, args), None
@@ -340,9 +502,8 @@ def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, 
         # Also returns the Jacobian: called again at the optimum, the same compiled function
         # gives the covariance's Jacobian without a second compilation.
         state = solver.init(fn, theta, None, options, f_struct, aux_struct, tags)
-        r = residuals(theta, None)
-        jac = jax.jacfwd(lambda t: residuals(t, None))(theta)
-        return state, 0.5 * jnp.sum(r**2), jac
+        r, success, jac = _value_and_jacobian(residuals, theta)
+        return state, 0.5 * jnp.sum(r**2), jac, success
 
     def loss_of(theta, state):
         # The solvers keep the function value at their accepted point; reuse it rather than
@@ -352,7 +513,7 @@ def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, 
             return 0.5 * jnp.sum(info.residual**2)
         if hasattr(info, "f"):
             return info.f
-        return 0.5 * jnp.sum(residuals(theta, None) ** 2)
+        return 0.5 * jnp.sum(residuals(theta)[0] ** 2)
 
     @eqx.filter_jit
     def step(theta, state):
@@ -364,7 +525,9 @@ def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, 
         return solver.postprocess(fn, theta, None, None, options, state, tags, result)[0]
 
     theta = theta0
-    state, loss0, _ = init(theta)
+    state, loss0, _, success = init(theta)
+    if not bool(success):
+        raise ValueError(start_failure(theta))
     history = [float(loss0)]
     reason, converged, n = "maximum number of steps reached", False, 0
     result = optx.RESULTS.successful

@@ -20,7 +20,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._types import Array, ArrayLike, Float, as_float, is_concrete
+from .._types import Array, ArrayLike, Bool, Float, as_float, is_concrete
 from ._constraints import rigid_body_constraint, telescopic_constraint
 from ._loops import Body, LoopElimination
 
@@ -72,66 +72,81 @@ def _runtime_lengths(x, lengths: dict, allow_zero: tuple[str, ...] = ()):
     return x
 
 
-def _damper(r1, r2, L, E, beta5, name: str):
-    """Damper column from the lower arm's mount D to L: (β6, β1), with a clear error if D = L."""
+def _damper_unchecked(r1, r2, L, E, beta5):
+    """Damper column from the lower arm's mount D to L: `(β6, β1, ok)`, `ok` false where D = L
+    (the column's axis is undefined there and β6, β1 are meaningless)."""
     D = E + r1 * _unit(beta5)
     d = D - L
     rho = jnp.sqrt(jnp.sum(d**2))
-    rho = eqx.error_if(
-        rho,
-        ~(rho > 1e-9 * (1.0 + r1 + r2)),
+    ok = rho > 1e-9 * (1.0 + r1 + r2)
+    return jnp.arctan2(d[1], d[0]), rho - r2, ok
+
+
+def _damper(r1, r2, L, E, beta5, name: str):
+    """Damper column from the lower arm's mount D to L: (β6, β1), with a clear error if D = L."""
+    beta6, beta1, ok = _damper_unchecked(r1, r2, L, E, beta5)
+    beta1 = eqx.error_if(
+        beta1,
+        ~ok,
         f"{name}: the damper mount D coincides with the chassis point L, so the spring-damper "
         "axis is undefined; this pose cannot be assembled",
     )
-    beta6 = jnp.arctan2(d[1], d[0])
-    return beta6, rho - r2
+    return beta6, beta1
 
 
 # ----------------------------------------------------------------------------------------
-# Body matrices, each from its velocity constraint. `pose` is (suspension, state).
+# Body matrices, each from its velocity constraint. `pose` is (suspension, state), or
+# (suspension, state, check) with `check=False` to skip the singular-M0 run-time checks.
+
+
+def _unpack(pose):
+    if len(pose) == 3:
+        return pose
+    suspension, state = pose
+    return suspension, state, True
 
 
 def _lower_arm(pose):  # Φ_SE (4.19): (v_Ey, v_Ez, v_Gz) -> (v_Gy, ω_h)
-    s, st = pose
+    s, st, check = _unpack(pose)
     c = rigid_body_constraint(
         s.r4 * _unit(st.beta5), ("v_Gy", "w_h"), points=("E", "G"), planar=True,
         angular_velocity="w_h",
     )
-    return c.kinematic_matrix()
+    return c.kinematic_matrix(check=check)
 
 
 def _damper_mount(pose):  # Φ_D (4.20): (v_Ey, v_Ez, ω_h) -> (v_Dy, v_Dz)
-    s, st = pose
+    s, st, check = _unpack(pose)
     c = rigid_body_constraint(
         s.r1 * _unit(st.beta5), ("v_Dy", "v_Dz"), points=("E", "D"), planar=True,
         angular_velocity="w_h",
     )
-    return c.kinematic_matrix()
+    return c.kinematic_matrix(check=check)
 
 
 def _telescopic_column(pose):  # Φ_CT: (v_Ly, v_Lz, v_Dy, v_Dz) -> (β̇1, ω_s)
-    s, st = pose
+    s, st, check = _unpack(pose)
     c = telescopic_constraint(st.beta1 + s.r2, st.beta6, points=("L", "D"), angular_velocity="w_s")
-    return c.kinematic_matrix()
+    return c.kinematic_matrix(check=check)
 
 
 def _upper_arm(pose):  # Φ_BS: (v_Jy, v_Jz, v_Bz) -> (v_By, ω_b)
-    s, st = pose
+    s, st, check = _unpack(pose)
     c = rigid_body_constraint(
         s.r5 * _unit(st.beta7), ("v_By", "w_b"), points=("J", "B"), planar=True,
         angular_velocity="w_b",
     )
-    return c.kinematic_matrix()
+    return c.kinematic_matrix(check=check)
 
 
 def _kingpin(pose):  # Φ_PM: (v_Rz, v_By, v_Gy) -> (v_Bz, v_Gz, v_Ry, ω_k)
-    s, st = pose
+    s, st, check = _unpack(pose)
     offsets = jnp.stack([s.r8 * _unit(st.beta8), s.r7 * _unit(st.beta8 + s.rho4)])
     c = rigid_body_constraint(
         offsets, ("v_Bz", "v_Gz", "v_Ry", "w_k"), points=("G", "B", "R"), planar=True,
         angular_velocity="w_k", inputs=("v_Rz", "v_By", "v_Gy"),
     )
-    return c.kinematic_matrix()
+    return c.kinematic_matrix(check=check)
 
 
 _LOWER_ARM = Body("lower arm", ("v_Ey", "v_Ez", "v_Gz"), ("v_Gy", "w_h"), _lower_arm)
@@ -218,15 +233,41 @@ class SwingAxle(eqx.Module):
         beta6, beta1 = _damper(self.r1, self.r2, L, E, beta5, "swing axle")
         return SwingAxleState(beta5=beta5, beta6=beta6, beta1=beta1, G_y=G_y)
 
+    def _assemble(
+        self, L: ArrayLike, E: ArrayLike, G_z: ArrayLike
+    ) -> tuple[SwingAxleState, Bool[Array, ""]]:
+        """[`SwingAxle.solve_position`][] without run-time errors: `(state, ok)`.
+
+        `ok` is false where `solve_position` would raise (a link length that is not positive,
+        the wheel point out of the arm's reach, the damper mount on `L`); the state is then
+        meaningless (it may hold NaN). For solvers that must treat such a point as a failed
+        trial rather than stop (fitting, sweeps); read `ok` and select on it.
+        """
+        L, E, G_z = _point(L, "L"), _point(E, "E"), _scalar(G_z, "G_z")
+        r4 = self.r4
+        lengths_ok = (self.r1 > 0) & (self.r2 > 0) & (r4 > 0)
+        s = (G_z - E[1]) / r4
+        beta5 = jnp.arcsin(s)
+        G_y = E[0] + r4 * jnp.cos(beta5)
+        beta6, beta1, mount_ok = _damper_unchecked(self.r1, self.r2, L, E, beta5)
+        state = SwingAxleState(beta5=beta5, beta6=beta6, beta1=beta1, G_y=G_y)
+        return state, lengths_ok & (jnp.abs(s) < 1.0) & mount_ok
+
     def position_outputs(self, L: ArrayLike, E: ArrayLike, G_z: ArrayLike) -> Float[Array, "4"]:
         """The position kinematics whose Jacobian `A_m` is: `[β6, β5, β1, G_y]` as a function
         of `[L_y, L_z, E_y, E_z, G_z]` (so `ω_s = β̇6`, `ω_h = β̇5`)."""
         st = self.solve_position(L, E, G_z)
         return jnp.stack([st.beta6, st.beta5, st.beta1, st.G_y])
 
-    def kinematic_matrix(self, state: SwingAxleState) -> Float[Array, "4 5"]:
-        """`A_m` of eq. (4.37): `[ω_s, ω_h, β̇1, v_Gy] = A_m [v_Ly, v_Lz, v_Ey, v_Ez, v_Gz]`."""
-        return SWING_AXLE_LOOPS((self, state)).kinematic_matrix
+    def kinematic_matrix(self, state: SwingAxleState, *, check: bool = True) -> Float[Array, "4 5"]:
+        """`A_m` of eq. (4.37): `[ω_s, ω_h, β̇1, v_Gy] = A_m [v_Ly, v_Lz, v_Ey, v_Ez, v_Gz]`.
+
+        With `check` (default) a singular pose (arm vertical, zero-length column, an
+        unresolvable loop) raises at run time; `check=False` skips those checks (and their
+        cost), for solvers' inner loops that keep the pose away from singularities themselves
+        and report non-finite results as failures.
+        """
+        return SWING_AXLE_LOOPS((self, state, check), check=check).kinematic_matrix
 
     def causality_determinants(self, state: SwingAxleState) -> dict[str, Float[Array, ""]]:
         """`det M0` of each body at this pose: a zero marks a singular pose (arm vertical,

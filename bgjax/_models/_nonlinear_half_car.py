@@ -6,6 +6,13 @@ instant the mechanism is re-assembled from the current positions of its chassis 
 wheel ([`bgjax.SwingAxle.solve_position`][]) and `A_m(β)` is evaluated there, so kerb strikes
 and potholes that swing the arms through large angles are modelled with their geometry.
 
+Only the `β̇1` row of `A_m` enters the dynamics. In the integrator's inner loop it is taken as
+what it is by definition, the Jacobian of the position kinematics `β1(L, E, G_z)` (forward-mode
+autodiff of the assembly, composed with the chassis Jacobian), rather than by the loop
+elimination's small linear solves at every evaluation: the same numbers
+([`bgjax.SwingAxle.kinematic_matrix`][] equals that Jacobian, which the tests check along a
+kerb strike) at a tenth of the cost.
+
 Conventions (those of the linear model, METHOD.md §3–4):
 
 - `q = [z, φ, z_1, z_2]`: body heave and roll of the CM, measured from the static pose, and
@@ -44,7 +51,7 @@ import jax
 import jax.numpy as jnp
 
 from .._kinematics import SwingAxle, SwingAxleState
-from .._types import Array, ArrayLike, Float, as_float, is_concrete
+from .._types import Array, ArrayLike, Bool, Float, as_float, is_concrete
 from ._half_car import HalfCar
 from ._static import STANDARD_GRAVITY
 
@@ -52,6 +59,7 @@ __all__ = ["REACH_LIMIT", "NonlinearHalfCar", "NonlinearHalfCarStatics"]
 
 _POSITIVE = ("m", "J", "m_1", "m_2", "k_1", "k_2", "k_p1", "k_p2")
 _NON_NEGATIVE = ("b_1", "b_2", "b_p1", "b_p2", "g")
+_LENGTHS = ("r1", "r2", "r4")
 #: A wheel this close to the arm's reach, `|G_z − E_z| ≥ REACH_LIMIT · r4` (the arm within
 #: 2.6° of vertical), counts as out of reach: there `A_m` blows up like `1/cos β5` and the
 #: motion cannot be followed; `bgjax.simulate_nonlinear` stops and reports it.
@@ -152,9 +160,9 @@ class NonlinearHalfCar(eqx.Module):
             raise ValueError(
                 f"geometry must be a bgjax.SwingAxle, got {type(self.geometry).__name__}"
             )
-        for name, bad, message in self._value_checks():
+        for name, value, bad, message in self._value_checks():
             if is_concrete(bad) and bool(bad):
-                raise ValueError(f"{message}, got {name} = {getattr(self, name)}")
+                raise ValueError(f"{message}, got {name} = {value}")
         if is_concrete(self.L, self.E, self.geometry):
             # The static pose must assemble (raises through SwingAxle's own checks) with a
             # spring-damper axis that can carry the body.
@@ -166,20 +174,33 @@ class NonlinearHalfCar(eqx.Module):
                 )
 
     def _value_checks(self):
-        checks = [(n, ~(getattr(self, n) > 0), f"{n} must be positive") for n in _POSITIVE]
-        checks += [(n, ~(getattr(self, n) >= 0), f"{n} must be non-negative")
+        """`(path, value, bad, message)` of each parameter check (`bad` true: invalid)."""
+        checks = [(n, getattr(self, n), ~(getattr(self, n) > 0), f"{n} must be positive")
+                  for n in _POSITIVE]
+        checks += [(n, getattr(self, n), ~(getattr(self, n) >= 0), f"{n} must be non-negative")
                    for n in _NON_NEGATIVE]
-        checks += [(n, ~jnp.all(jnp.isfinite(getattr(self, n))), f"chassis point {n} must be "
-                    "finite") for n in ("L", "E")]
+        checks += [(n, getattr(self, n), ~jnp.all(jnp.isfinite(getattr(self, n))),
+                    f"chassis point {n} must be finite") for n in ("L", "E")]
+        # The geometry's own lengths (SwingAxle checks concrete ones when it is built; traced
+        # ones, e.g. an optimiser's trial values, are checked here).
+        checks += [(f"geometry.{n}", getattr(self.geometry, n),
+                    ~(getattr(self.geometry, n) > 0), f"link length {n} must be positive")
+                   for n in _LENGTHS]
         return checks
 
     def _checked(self) -> "NonlinearHalfCar":
-        """The model with run-time checks on its (traced) parameters attached."""
+        """The model with run-time checks on its (traced) parameters attached: an invalid value
+        raises (`equinox.error_if`) with a message naming the parameter."""
         model = self
-        for name, bad, message in self._value_checks():
-            value = eqx.error_if(getattr(model, name), bad, message)
-            model = eqx.tree_at(lambda m, n=name: getattr(m, n), model, value)
+        for path, value, bad, message in self._value_checks():
+            getter = _getter(path)
+            model = eqx.tree_at(getter, model, eqx.error_if(getter(model), bad, message))
         return model
+
+    def _valid(self) -> Bool[Array, ""]:
+        """Whether every parameter check passes, as a (traced) boolean: the non-raising
+        counterpart of `_checked`, for trial points of optimisers and sweeps."""
+        return ~jnp.any(jnp.stack([bad for _, _, bad, _ in self._value_checks()]))
 
     # ------------------------------------------------------------------------------------
     # Kinematics
@@ -224,13 +245,23 @@ class NonlinearHalfCar(eqx.Module):
         ports = jax.vmap(self._ports, in_axes=(None, 0, 0))(q, signs, wheels)
         return jnp.abs(ports[:, 4] - ports[:, 3]) / self.geometry.r4
 
-    def _pose(self, ports) -> SwingAxleState:
+    def _pose(self, ports, checked: bool = False) -> tuple[SwingAxleState, Bool[Array, ""]]:
+        """`(pose, ok)` at the port positions, the wheel height held inside the reach.
+
+        Unchecked (the default, used inside the solvers' loops): nothing raises and `ok`
+        reports whether the mechanism assembled. The parameter checks that could fail here
+        (link lengths) do not change along a run and are made once, outside the loops
+        (`_checked` or `_valid`); a damper mount that meets `L` mid-stroke makes the column
+        length zero and the state non-finite, which the simulation reports as a failure.
+        """
         L, E = ports[0:2], ports[2:4]
         r4 = self.geometry.r4
         reach = (ports[4] - E[1]) / r4
         reach = jnp.where(jnp.isfinite(reach), reach, 0.0)
         G_z = E[1] + r4 * jnp.clip(reach, -_REACH_CLAMP, _REACH_CLAMP)
-        return self.geometry.solve_position(L, E, G_z)
+        if checked:
+            return self.geometry.solve_position(L, E, G_z), jnp.asarray(True)
+        return self.geometry._assemble(L, E, G_z)
 
     def pose(self, q: Float[Array, " 4"], side: int) -> SwingAxleState:
         """The swing-axle pose of one side at coordinates `q`
@@ -240,23 +271,32 @@ class NonlinearHalfCar(eqx.Module):
         finite; [`bgjax.simulate_nonlinear`][] stops and reports a state beyond
         `REACH_LIMIT`.
         """
-        return self._pose(self.port_positions(q, side))
+        return self._pose(self.port_positions(q, side), checked=True)[0]
 
     def _rate_row(self, q, sign, wheel):
-        ports = self._ports(q, sign, wheel)
-        state = self._pose(ports)
-        jacobian = jax.jacfwd(self._ports)(q, sign, wheel)
-        return state.beta1, self.geometry.kinematic_matrix(state)[2] @ jacobian
+        # β1(q) through the ports and the assembly; its gradient is A_m[β̇1] · ∂ports/∂q.
+        def beta1(q):
+            state, ok = self._pose(self._ports(q, sign, wheel))
+            return state.beta1, (state.beta1, ok)
+
+        row, (value, ok) = jax.jacfwd(beta1, has_aux=True)(q)
+        return value, row, ok
+
+    def _rates(self, q):
+        """`(β1, rows, ok)` of both sides, `ok` whether both mechanisms assembled."""
+        signs, wheels = self._side_arrays(q.dtype)
+        beta1, rows, ok = jax.vmap(self._rate_row, in_axes=(None, 0, 0))(q, signs, wheels)
+        return beta1, rows, jnp.all(ok)
 
     def spring_rate_rows(
         self, q: Float[Array, " 4"]
     ) -> tuple[Float[Array, " 2"], Float[Array, "2 4"]]:
         """`(β1, rows)`: both columns' extensions at `q` (right, left) and their rates over
         `q̇`, `β̇1 = rows @ q̇`; each row is `A_m[β̇1] · J`, the `β̇1` row of `A_m(β)` at the
-        current pose times the chassis Jacobian `J = ∂ports/∂q`."""
-        q = as_float(q)
-        signs, wheels = self._side_arrays(q.dtype)
-        return jax.vmap(self._rate_row, in_axes=(None, 0, 0))(q, signs, wheels)
+        current pose times the chassis Jacobian `J = ∂ports/∂q` (computed as the gradient of
+        `β1(q)`, which it is by definition)."""
+        beta1, rows, _ = self._rates(as_float(q))
+        return beta1, rows
 
     # ------------------------------------------------------------------------------------
     # Statics
@@ -268,23 +308,33 @@ class NonlinearHalfCar(eqx.Module):
 
         **Returns:** a [`NonlinearHalfCarStatics`][].
         """
-        return _statics(self)
+        return _checked_statics(self)
 
     def _statics(self) -> NonlinearHalfCarStatics:
-        beta1, rows = self.spring_rate_rows(jnp.zeros(4, dtype=self.m.dtype))
-        heave_ratio = rows[0, 0] + rows[1, 0]
-        heave_ratio = eqx.error_if(
-            heave_ratio,
-            ~(jnp.abs(heave_ratio) > _MIN_HEAVE_RATIO),
+        """The statics, raising (`equinox.error_if`) if the springs cannot carry the body."""
+        statics, ok = self._statics_and_validity()
+        spring_force = eqx.error_if(
+            statics.spring_force,
+            ~ok,
             "the spring-damper axis is horizontal at the static pose: the springs cannot "
             "carry the body",
         )
+        return statics._replace(spring_force=spring_force)
+
+    def _statics_and_validity(self) -> tuple[NonlinearHalfCarStatics, Bool[Array, ""]]:
+        """`(statics, ok)` without run-time errors: `ok` is false where the static pose does
+        not assemble or the spring-damper axis is horizontal there (the statics are then
+        finite placeholders)."""
+        beta1, rows, assembled = self._rates(jnp.zeros(4, dtype=self.m.dtype))
+        heave_ratio = rows[0, 0] + rows[1, 0]
+        ok = assembled & (jnp.abs(heave_ratio) > _MIN_HEAVE_RATIO)
+        heave_ratio = jnp.where(ok, heave_ratio, 1.0)
         # Heave: −(rows[0, 0] + rows[1, 0]) F0 − m g = 0; roll balances by symmetry.
         f0 = -self.m * self.g / heave_ratio
         spring_force = jnp.stack([f0, f0])
         # Wheel j: −rows[j, wheel j] F0 − m_j g + F_t,j = 0.
         tyre_force = jnp.stack([self.m_1, self.m_2]) * self.g + jnp.diagonal(rows[:, 2:]) * f0
-        return NonlinearHalfCarStatics(beta1, spring_force, tyre_force)
+        return NonlinearHalfCarStatics(beta1, spring_force, tyre_force), ok
 
     # ------------------------------------------------------------------------------------
     # Dynamics
@@ -387,13 +437,36 @@ class NonlinearHalfCar(eqx.Module):
 
 @eqx.filter_jit
 def _tangent_state_space(model: NonlinearHalfCar):
-    statics = model.statics()
+    model = model._checked()
+    statics = model._statics()
     x0 = jnp.zeros(8, dtype=model.m.dtype)
     a = jax.jacfwd(model._vector_field, argnums=0)(x0, x0, statics)
     b = jax.jacfwd(model._vector_field, argnums=1)(x0, x0, statics)
     return a, b
 
 
-_statics = eqx.filter_jit(NonlinearHalfCar._statics)
-_vector_field = eqx.filter_jit(lambda model, x, u: model._vector_field(x, u, model._statics()))
-_output = eqx.filter_jit(lambda model, x, u: model._output(x, u, model._statics()))
+def _getter(path: str):
+    """`"m"` -> `lambda model: model.m`; `"geometry.r1"` -> `lambda model: model.geometry.r1`."""
+    def get(model):
+        for name in path.split("."):
+            model = getattr(model, name)
+        return model
+
+    return get
+
+
+@eqx.filter_jit
+def _checked_statics(model: NonlinearHalfCar) -> NonlinearHalfCarStatics:
+    return model._checked()._statics()
+
+
+@eqx.filter_jit
+def _vector_field(model, x, u):
+    model = model._checked()
+    return model._vector_field(x, u, model._statics())
+
+
+@eqx.filter_jit
+def _output(model, x, u):
+    model = model._checked()
+    return model._output(x, u, model._statics())

@@ -29,6 +29,8 @@ _FAILURES = (
     "state became non-finite; raise max_steps, loosen tolerances or check the model",
     "nonlinear simulation failed: no static equilibrium found on the road at t = 0; pass "
     "initial_state",
+    "nonlinear simulation failed: invalid parameters (a non-positive mass, stiffness or link "
+    "length, or a spring-damper axis that cannot carry the body at the static pose)",
 )
 
 
@@ -54,36 +56,51 @@ def _input_samples(road: WheelInputs, forces: ArrayLike | None, dtype):
     return u_start, u_end
 
 
+def _prepare(model: NonlinearHalfCar, checks: bool):
+    """`(model, statics, valid)`. With `checks`, invalid parameters or a static pose that cannot
+    carry the body raise, naming what is wrong; without, they are reported in `valid` (and
+    the statics hold finite placeholders), so that an optimiser's trial point becomes a failed
+    evaluation instead of stopping the program."""
+    if checks:
+        model = model._checked()
+        return model, model._statics(), jnp.asarray(True)
+    statics, ok = model._statics_and_validity()
+    return model, statics, ok & model._valid()
+
+
 @eqx.filter_jit
-def _rest_state(model: NonlinearHalfCar, u0: Float[Array, " 8"]):
+def _rest_state(model: NonlinearHalfCar, u0: Float[Array, " 8"], checks: bool = True):
     """`(x0, ok)`: the static equilibrium under the forces and road heights of `u0` (road
     velocity ignored), by Newton's method from the flat-road rest state `q = 0`."""
-    model = model._checked()
-    statics = model.statics()
+    model, statics, valid = _prepare(model, checks)
     u_static = u0.at[6:].set(0.0)
 
     def residual(q, args):
         x = jnp.concatenate([q, jnp.zeros_like(q)])
-        return model._vector_field(x, u_static, statics)[4:]
+        # An invalid model is not solved (its residual is held at zero); `valid` reports it.
+        return jnp.where(valid, model._vector_field(x, u_static, statics)[4:], 0.0)
 
     sol = optx.root_find(
         residual, optx.Newton(rtol=1e-12, atol=1e-14), jnp.zeros(4, dtype=u0.dtype),
         max_steps=32, throw=False,
     )  # fmt: skip
     q0 = sol.value
-    return jnp.concatenate([q0, jnp.zeros_like(q0)]), sol.result == optx.RESULTS.successful
+    ok = valid & (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q0))
+    q0 = jnp.where(ok, q0, 0.0)
+    return jnp.concatenate([q0, jnp.zeros_like(q0)]), ok
 
 
 # Compiled once per model structure, grid size and solver options, whatever the values: a
 # repeated call (another road of the same length, another parameter set) does not recompile.
 @eqx.filter_jit
-def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint):
-    model = model._checked()
-    statics = model.statics()
+def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint,
+               checks=True):  # fmt: skip
+    model, statics, valid = _prepare(model, checks)
     u_of_t = piecewise_linear_input(ts, u_start, u_end)
 
     def vector_field(t, x, args):
-        return model._vector_field(x, u_of_t(t), statics)
+        # An invalid model (checks=False only) is not integrated: its state is held.
+        return jnp.where(valid, model._vector_field(x, u_of_t(t), statics), 0.0)
 
     def out_of_reach(t, x, args, **kwargs):
         return jnp.max(model.arm_reach(x[:4])) >= REACH_LIMIT
@@ -101,7 +118,10 @@ def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adj
     out_of_reach = sol.result == diffrax.RESULTS.event_occurred
     solver_ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(finite)
     solver_ok = solver_ok & jnp.all(jnp.isfinite(ys))
-    return xs, ys, out_of_reach, solver_ok
+    # An invalid model (checks=False) was not simulated: its outputs are not results.
+    xs = jnp.where(valid, xs, jnp.inf)
+    ys = jnp.where(valid, ys, jnp.inf)
+    return xs, ys, out_of_reach, solver_ok, valid
 
 
 def simulate_nonlinear(
@@ -116,6 +136,7 @@ def simulate_nonlinear(
     max_steps: int | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = True,
+    checks: bool = True,
 ) -> SimulationResult:
     """Simulate the nonlinear-geometry half car over a road (diffrax).
 
@@ -134,6 +155,12 @@ def simulate_nonlinear(
     - `throw`: raise when the simulation fails (a wheel out of its arm's reach, the solver
       stopping early, a non-finite state). In vmapped sweeps pass `throw=False` and read
       `result.success` per member; the states after a failure are `inf`.
+    - `checks`: check the parameters at run time (non-positive masses, stiffnesses or link
+      lengths, a spring-damper axis that cannot carry the body) and raise, naming the
+      parameter, whatever `throw` says. With `checks=False` such a model is not simulated
+      and is reported as `result.success = False` (with `inf` outputs), never raised: the
+      route for an optimiser's trial points ([`bgjax.fit`][] takes it) and for sweeps over
+      parameter sets that may hold invalid members.
 
     **Returns:** a [`bgjax.SimulationResult`][] with the model's `output_names`.
     """
@@ -148,18 +175,18 @@ def simulate_nonlinear(
         )
     u_start, u_end = _input_samples(road, forces, model.m.dtype)
     if initial_state is None:
-        x0, rest_ok = _rest_state(model, u_start[0])
+        x0, rest_ok = _rest_state(model, u_start[0], checks)
     else:
         x0 = as_float(initial_state)
         if x0.shape != (8,):
             raise ValueError(f"initial_state must be [q, q̇] of shape (8,), got {x0.shape}")
         rest_ok = jnp.asarray(True)
-    xs, ys, out_of_reach, solver_ok = _integrate(
-        model, road.ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint
+    xs, ys, out_of_reach, solver_ok, valid = _integrate(
+        model, road.ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint, checks
     )
-    success = solver_ok & rest_ok
+    success = solver_ok & rest_ok & valid
     if throw:
-        index = jnp.where(out_of_reach, 0, jnp.where(~solver_ok, 1, 2))
+        index = jnp.where(~valid, 3, jnp.where(out_of_reach, 0, jnp.where(~solver_ok, 1, 2)))
         ys = eqx.branched_error_if(ys, ~success, index, _FAILURES)
     state_names = model.coordinates + tuple(f"{q}_dot" for q in model.coordinates)
     return SimulationResult(
