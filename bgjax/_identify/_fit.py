@@ -132,18 +132,11 @@ _NONLINEAR_OPTIONS = ("forces", "initial_state", "solver", "rtol", "atol", "max_
                       "adjoint", "throw")  # fmt: skip
 
 
-def _simulator(model, options: dict):
-    """`run(vehicle, road, channels) -> (outputs, success)` for the model's simulation path.
-
-    The nonlinear-geometry half car is simulated with `checks=False`: a trial point whose
-    parameters are invalid (a non-positive length, a geometry whose springs cannot carry the
-    body) reports `success = False` instead of raising inside the optimiser's loop."""
+def _check_simulate_options(model, options: dict) -> dict:
+    """The simulate options for the model's simulation path, checked. The nonlinear-geometry
+    half car takes [`bgjax.simulate_nonlinear`][]'s options (diffrax only)."""
     if not isinstance(model, NonlinearHalfCar):
-        def run(vehicle, road, channels):
-            res = simulate(vehicle, road, outputs=channels, **options)
-            return res.outputs, res.success
-
-        return run, options
+        return options
     options = dict(options)
     method = options.pop("method", "auto")
     if method not in ("auto", "diffrax"):
@@ -154,13 +147,59 @@ def _simulator(model, options: dict):
     if unknown:
         raise ValueError(f"simulate_options {unknown} do not apply to the nonlinear-geometry "
                          f"half car; it takes {list(_NONLINEAR_OPTIONS)}")
+    return options
 
-    def run(vehicle, road, channels):
-        res = simulate_nonlinear(vehicle, road, checks=False, **options)
-        rows = np.array([res.output_names.index(c) for c in channels], dtype=int)
-        return res.outputs[:, rows], res.success
 
-    return run, options
+def _simulate_channels(vehicle, road, channels, options):
+    """`(outputs, success)` of the named channels over the road.
+
+    The nonlinear-geometry half car is simulated with `checks=False`: a trial point whose
+    parameters are invalid (a non-positive length, a geometry whose springs cannot carry the
+    body) reports `success = False` instead of raising inside the optimiser's loop."""
+    if not isinstance(vehicle, NonlinearHalfCar):
+        res = simulate(vehicle, road, outputs=channels, **options)
+        return res.outputs, res.success
+    res = simulate_nonlinear(vehicle, road, checks=False, **options)
+    rows = np.array([res.output_names.index(c) for c in channels], dtype=int)
+    return res.outputs[:, rows], res.success
+
+
+class _Problem(eqx.Module):
+    """Everything a fit's compiled functions need, as one pytree: arrays (the start vehicle,
+    the reference values, the roads, the measurements, the scales) are traced, the rest is
+    static. The compiled functions are module-level, so a second fit of the same structure
+    (another dataset, other start values) reuses them instead of compiling again."""
+
+    model: object
+    space: ParameterSpace
+    roads: tuple
+    measured: tuple
+    scales: tuple
+    options: dict
+    channels: tuple[tuple[str, ...], ...] = eqx.field(static=True)
+    bands: tuple[tuple[int, ...] | None, ...] = eqx.field(static=True)
+
+
+def _residuals_and_success(theta, problem: _Problem):
+    """The normalised residual vector at θ, and whether every run's simulation succeeded."""
+    vehicle = problem.space.apply(problem.model, problem.space.to_physical(theta))
+    out, success = [], []
+    for road, measured, scale, channels, band in zip(
+        problem.roads, problem.measured, problem.scales, problem.channels, problem.bands
+    ):
+        outputs, ok = _simulate_channels(vehicle, road, channels, problem.options)
+        err = (outputs - measured) * scale[None, :]
+        # A failed simulation (invalid trial parameters, a geometry that cannot assemble
+        # along the record, a solver that gave up) gets a large finite residual: the solver
+        # rejects the step instead of carrying NaN into the next one.
+        failed = ~ok | ~jnp.all(jnp.isfinite(err))
+        err = jnp.where(failed, _FAILED_RESIDUAL, jnp.where(jnp.isfinite(err), err, 0.0))
+        if band is not None:
+            spec = jnp.fft.rfft(err, axis=0)[np.asarray(band)] * np.sqrt(2.0)
+            err = jnp.concatenate([spec.real, spec.imag], axis=0)
+        out.append(err.reshape(-1))
+        success.append(~failed)
+    return jnp.concatenate(out), jnp.all(jnp.stack(success))
 
 
 def _value_and_jacobian(f, theta):
@@ -196,6 +235,16 @@ def _with_materialised_jacobian(f):
         return r, jac @ t
 
     return g
+
+
+def _objective(solver, problem: _Problem):
+    """The function the optimistix solver sees, `fn(θ, args) -> (value, None)`: the
+    residuals for a least-squares solver, ½‖r‖² for a minimiser."""
+    if isinstance(solver, optx.AbstractLeastSquaresSolver):
+        residuals = _with_materialised_jacobian(lambda t: _residuals_and_success(t, problem))
+        return lambda theta, args: (residuals(theta), None)
+    return lambda theta, args: (
+        0.5 * jnp.sum(_residuals_and_success(theta, problem)[0] ** 2), None)
 
 
 def _check_modules(tree) -> None:
@@ -265,7 +314,7 @@ def fit(
     options["throw"] = False
     # Least squares builds forward-mode Jacobians; diffrax's default adjoint is reverse-only.
     options.setdefault("adjoint", diffrax.ForwardMode())
-    run_simulation, options = _simulator(model, options)
+    options = _check_simulate_options(model, options)
 
     # Per-channel scale (RMS of the measurement) and weight, fixed before fitting.
     scales = []
@@ -277,47 +326,19 @@ def fit(
         w = np.array([weights.get(c, 1.0) for c in r.channels])
         n = r.measured.shape[0]
         scales.append(jnp.asarray(w / (rms * np.sqrt(n))))
-    bands = None
+    bands = [None] * len(runs)
     if band is not None:
-        bands = [_band_matrix(r.measured.shape[0], float(r.ts[1] - r.ts[0]), band) for r in runs]
-
-    def residuals_and_success(p):
-        vehicle = space.apply(model, p)
-        out, success = [], []
-        for i, r in enumerate(runs):
-            outputs, ok = run_simulation(vehicle, r.road, r.channels)
-            err = (outputs - r.measured) * scales[i][None, :]
-            # A failed simulation (invalid trial parameters, a geometry that cannot assemble
-            # along the record, a solver that gave up) gets a large finite residual: the
-            # solver rejects the step instead of carrying NaN into the next one.
-            failed = ~ok | ~jnp.all(jnp.isfinite(err))
-            err = jnp.where(failed, _FAILED_RESIDUAL, jnp.where(jnp.isfinite(err), err, 0.0))
-            if bands is not None:
-                spec = jnp.fft.rfft(err, axis=0)[bands[i]] * np.sqrt(2.0)
-                err = jnp.concatenate([spec.real, spec.imag], axis=0)
-            out.append(err.reshape(-1))
-            success.append(~failed)
-        return jnp.concatenate(out), jnp.all(jnp.stack(success))
-
-    def residuals_of_physical(p):
-        return residuals_and_success(p)[0]
-
-    def residuals_with_success(theta):
-        return residuals_and_success(space.to_physical(theta))
-
-    least_squares_residuals = _with_materialised_jacobian(residuals_with_success)
-
-    def residuals(theta, args):
-        return residuals_of_physical(space.to_physical(theta))
+        bands = [tuple(int(i) for i in _band_matrix(r.measured.shape[0],
+                                                    float(r.ts[1] - r.ts[0]), band))
+                 for r in runs]  # fmt: skip
+    problem = _Problem(
+        model=model, space=space, roads=tuple(r.road for r in runs),
+        measured=tuple(r.measured for r in runs), scales=tuple(scales), options=options,
+        channels=tuple(r.channels for r in runs), bands=tuple(bands),
+    )  # fmt: skip
 
     if solver is None:
         solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    is_least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
-
-    def objective(theta, args):
-        if is_least_squares:
-            return least_squares_residuals(theta)
-        return 0.5 * jnp.sum(residuals(theta, args) ** 2)
 
     # Start values.
     p0 = space.initial_physical()
@@ -347,20 +368,16 @@ def fit(
 
     best = theta_starts[0]
     if theta_starts.shape[0] > 1:
-        def solve_one(t0):
-            sol = _run(solver, objective, t0, is_least_squares, max_steps)
-            return sol.value, 0.5 * jnp.sum(residuals(sol.value, None) ** 2)
-
-        values, losses = eqx.filter_jit(jax.vmap(solve_one))(theta_starts)
-        losses = np.where(np.isfinite(np.asarray(losses)), np.asarray(losses), np.inf)
+        losses = np.asarray(_solve_starts(solver, problem, theta_starts, max_steps))
+        losses = np.where(np.isfinite(losses), losses, np.inf)
         best = theta_starts[int(np.argmin(losses))]
 
-    theta, history, n_steps, converged, reason, jac_theta = _iterate(
-        solver, objective, best, max_steps, is_least_squares, residuals_with_success, progress,
+    theta, history, n_steps, converged, reason, r, jac_theta = _iterate(
+        solver, problem, best, max_steps, progress,
         lambda theta: _start_failure(model, space, runs, options, theta),
     )
     p_hat = space.to_physical(theta)
-    r = np.asarray(residuals_of_physical(p_hat))
+    r = np.asarray(r)
     # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
     dp_dtheta = np.diag(np.asarray(jax.jacfwd(space.to_physical)(theta)))
     jac = np.asarray(jac_theta) / dp_dtheta
@@ -479,60 +496,80 @@ def _error_message(error: Exception) -> str:
     return lines[0] if lines else type(error).__name__
 
 
-def _run(solver, objective, theta0, is_least_squares, max_steps):
-    if is_least_squares:
-        return optx.least_squares(objective, solver, theta0, max_steps=max_steps, throw=False)
-    return optx.minimise(objective, solver, theta0, max_steps=max_steps, throw=False)
+@eqx.filter_jit
+def _solve_starts(solver, problem: _Problem, theta_starts, max_steps):
+    """Every start solved at once (`vmap`): the final loss of each."""
+    fn = _objective(solver, problem)
+
+    def solve_one(theta0):
+        if isinstance(solver, optx.AbstractLeastSquaresSolver):
+            sol = optx.least_squares(fn, solver, theta0, has_aux=True, max_steps=max_steps,
+                                     throw=False)  # fmt: skip
+        else:
+            sol = optx.minimise(fn, solver, theta0, has_aux=True, max_steps=max_steps,
+                                throw=False)  # fmt: skip
+        return 0.5 * jnp.sum(_residuals_and_success(sol.value, problem)[0] ** 2)
+
+    return jax.vmap(solve_one)(theta_starts)
 
 
-def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, progress,
-             start_failure):  # fmt: skip
+_OPTIONS, _TAGS = {}, frozenset()
+
+
+def _structs(fn, theta):
+    return jax.eval_shape(lambda: fn(theta, None))
+
+
+@eqx.filter_jit
+def _init(solver, problem: _Problem, theta):
+    """The solver's state at θ, with the residuals, their Jacobian (forward mode) and whether
+    the simulations succeeded: called again at the optimum, the same compiled function gives
+    the covariance's Jacobian."""
+    fn = _objective(solver, problem)
+    f_struct, aux_struct = _structs(fn, theta)
+    state = solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
+    r, success, jac = _value_and_jacobian(lambda t: _residuals_and_success(t, problem), theta)
+    return state, r, jac, success
+
+
+def _loss_of(theta, state, problem):
+    # The solvers keep the function value at their accepted point; reuse it rather than
+    # paying for one more simulation per iteration.
+    info = getattr(state, "f_info", None)
+    if hasattr(info, "residual"):
+        return 0.5 * jnp.sum(info.residual**2)
+    if hasattr(info, "f"):
+        return info.f
+    return 0.5 * jnp.sum(_residuals_and_success(theta, problem)[0] ** 2)
+
+
+@eqx.filter_jit
+def _step(solver, problem: _Problem, theta, state):
+    fn = _objective(solver, problem)
+    theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
+    done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
+    return theta, state, done, result, _loss_of(theta, state, problem)
+
+
+@eqx.filter_jit
+def _finish(solver, problem: _Problem, theta, state, result):
+    fn = _objective(solver, problem)
+    return solver.postprocess(fn, theta, None, None, _OPTIONS, state, _TAGS, result)[0]
+
+
+def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     """Step the solver by hand, recording the loss after each iteration (a Python loop over
-    iterations, each one compiled once). `residuals(θ) -> (r, success)`; a start whose
-    simulation fails raises `ValueError(start_failure(θ))`."""
-
-    def fn(theta, args):
-        return objective(theta, args), None
-
-    f_struct, aux_struct = jax.eval_shape(lambda: fn(theta0, None))
-    options, tags = {}, frozenset()
-
-    @eqx.filter_jit
-    def init(theta):
-        # Also returns the Jacobian: called again at the optimum, the same compiled function
-        # gives the covariance's Jacobian without a second compilation.
-        state = solver.init(fn, theta, None, options, f_struct, aux_struct, tags)
-        r, success, jac = _value_and_jacobian(residuals, theta)
-        return state, 0.5 * jnp.sum(r**2), jac, success
-
-    def loss_of(theta, state):
-        # The solvers keep the function value at their accepted point; reuse it rather than
-        # paying for one more simulation per iteration.
-        info = getattr(state, "f_info", None)
-        if hasattr(info, "residual"):
-            return 0.5 * jnp.sum(info.residual**2)
-        if hasattr(info, "f"):
-            return info.f
-        return 0.5 * jnp.sum(residuals(theta)[0] ** 2)
-
-    @eqx.filter_jit
-    def step(theta, state):
-        theta, state, _ = solver.step(fn, theta, None, options, state, tags)
-        done, result = solver.terminate(fn, theta, None, options, state, tags)
-        return theta, state, done, result, loss_of(theta, state)
-
-    def finish(theta, state, result):
-        return solver.postprocess(fn, theta, None, None, options, state, tags, result)[0]
-
+    iterations, each one compiled once). A start whose simulation fails raises
+    `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, r, J)`."""
     theta = theta0
-    state, loss0, _, success = init(theta)
+    state, r, _, success = _init(solver, problem, theta)
     if not bool(success):
         raise ValueError(start_failure(theta))
-    history = [float(loss0)]
+    history = [0.5 * float(jnp.sum(r**2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     result = optx.RESULTS.successful
     for n in range(1, max_steps + 1):
-        theta, state, done, result, loss = step(theta, state)
+        theta, state, done, result, loss = _step(solver, problem, theta, state)
         history.append(float(loss))
         if progress is not None:
             progress(n, float(loss))
@@ -544,9 +581,9 @@ def _iterate(solver, objective, theta0, max_steps, is_least_squares, residuals, 
             reason = "converged (relative and absolute tolerances met)" if converged else str(
                 result)
             break
-    theta = finish(theta, state, result)
-    jac = init(theta)[2]
-    return theta, history, n, bool(converged), reason, jac
+    theta = _finish(solver, problem, theta, state, result)
+    _, r, jac, _ = _init(solver, problem, theta)
+    return theta, history, n, bool(converged), reason, r, jac
 
 
 def _combination(v: np.ndarray, labels: Sequence[str]) -> str:

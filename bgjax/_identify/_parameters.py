@@ -9,7 +9,6 @@ bounds are imposed by reparameterisation, never by clipping: a positive paramete
 
 import re
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -46,24 +45,28 @@ def resolve_path(path: str):
     return get
 
 
-class FreeParameter(NamedTuple):
+class FreeParameter(eqx.Module):
     """One free parameter (or array of them) and its transform.
 
     - `path`: where it lives in the vehicle.
     - `transform`: `"log"` (positive), `"logistic"` (between `bounds`) or `"linear"`.
     - `bounds`: `(lo, hi)` for `"logistic"`.
-    - `reference`: the starting value, which scales the transform.
+    - `reference`: the starting value, which scales the transform (an array leaf: a new
+      start value is new data to a compiled fit, not a new program).
     """
 
-    path: str
-    transform: str
-    bounds: tuple[float, float] | None
+    path: str = eqx.field(static=True)
+    transform: str = eqx.field(static=True)
+    bounds: tuple[float, float] | None = eqx.field(static=True)
     reference: np.ndarray
 
 
-class ParameterSpace:
-    """The map between an unconstrained vector θ and a vehicle's free parameters (static
-    configuration: paths, transforms and reference values are resolved once)."""
+class ParameterSpace(eqx.Module):
+    """The map between an unconstrained vector θ and a vehicle's free parameters (paths,
+    transforms and bounds are static; the reference values are array leaves)."""
+
+    parameters: tuple[FreeParameter, ...]
+    sizes: tuple[int, ...] = eqx.field(static=True)
 
     def __init__(self, model, free: Sequence[str] | Mapping[str, tuple[float, float] | None]):
         if isinstance(free, str):
