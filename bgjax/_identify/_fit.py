@@ -213,35 +213,78 @@ def _value_and_jacobian(f, theta):
     return r, aux, jac
 
 
-def _with_materialised_jacobian(f):
-    """`f(θ)` whose JVP materialises `∂f/∂θ` once, by forward mode, at the primal point.
+@eqx.filter_jit
+def _evaluate(problem: _Problem, theta, with_jacobian: bool):
+    """`(r, success, J)` at θ (`J = ∂r/∂θ` by forward mode, or `None`): the one compiled
+    function that holds the simulation in a least-squares fit."""
+    if not with_jacobian:
+        r, success = _residuals_and_success(theta, problem)
+        return r, success, None
+    return _value_and_jacobian(lambda t: _residuals_and_success(t, problem), theta)
 
-    Least-squares solvers linearise the residuals (`jax.linearize`) and then apply the
+
+def _evaluate_concrete(problem: _Problem, theta, with_jacobian: bool):
+    """[`_evaluate`][] on host (numpy) copies of the arrays: the solver's callback and the
+    direct calls then present the same types (no weak types) and share one compilation."""
+    dynamic, static = eqx.partition(problem, eqx.is_array)
+    dynamic = jax.tree.map(np.asarray, dynamic)
+    return _evaluate(eqx.combine(dynamic, static), np.asarray(theta), with_jacobian)
+
+
+def _n_residuals(problem: _Problem) -> int:
+    n = 0
+    for measured, channels, band in zip(problem.measured, problem.channels, problem.bands):
+        n += len(channels) * (measured.shape[0] if band is None else 2 * len(band))
+    return n
+
+
+def _least_squares_residuals(problem: _Problem):
+    """`r(θ)` for the least-squares solvers, with a JVP that materialises `J = ∂r/∂θ` once per
+    evaluation.
+
+    Least-squares solvers linearise the residuals (`jax.linearize`) and apply the
     linearisation several times per step (the Jacobian's columns, the predicted reduction);
-    through a simulation's while loop each application would re-run the whole simulation, and
-    optimistix applies the linearisation of its first step to a zero-filled placeholder, which
-    runs the simulation on all-zero parameters (and raised "link length r1 must be positive"
-    through the geometry checks). With this rule the linearisation is the matrix `J`: one
-    simulation with its tangents per evaluation, and `J t` after that."""
+    through a simulation's while loop each application would re-run the simulation. With this
+    rule the linearisation is the matrix `J`: one simulation with its tangents per evaluation,
+    and `J t` after that. The evaluation itself is a host callback into [`_evaluate`][], so
+    the simulation is compiled once, outside the solver's step, instead of once more inside
+    it (that halves a fit's compile time)."""
+    dynamic, static = eqx.partition(problem, eqx.is_array)
+    n_res = _n_residuals(problem)
+
+    def call(theta, with_jacobian):
+        def host(dynamic, theta):
+            # JAX runs callbacks with the CPU as default device; the caller's (unset) default
+            # restores the same compiled function, on the same backend, as the direct calls.
+            with jax.default_device(None):
+                r, success, jac = _evaluate_concrete(eqx.combine(dynamic, static), theta,
+                                                     with_jacobian)  # fmt: skip
+            return (r, success) if jac is None else (r, success, jac)
+
+        shapes = (jax.ShapeDtypeStruct((n_res,), theta.dtype), jax.ShapeDtypeStruct((), bool))
+        if with_jacobian:
+            shapes += (jax.ShapeDtypeStruct((n_res, theta.shape[0]), theta.dtype),)
+        return jax.pure_callback(host, shapes, dynamic, theta, vmap_method="sequential")
 
     @jax.custom_jvp
-    def g(theta):
-        return f(theta)[0]
+    def residuals(theta):
+        return call(theta, False)[0]
 
-    @g.defjvp
-    def g_jvp(primals, tangents):
+    @residuals.defjvp
+    def residuals_jvp(primals, tangents):
         (theta,), (t,) = primals, tangents
-        r, _, jac = _value_and_jacobian(f, theta)
+        r, _, jac = call(theta, True)
         return r, jac @ t
 
-    return g
+    return residuals
 
 
 def _objective(solver, problem: _Problem):
     """The function the optimistix solver sees, `fn(θ, args) -> (value, None)`: the
-    residuals for a least-squares solver, ½‖r‖² for a minimiser."""
+    residuals for a least-squares solver, ½‖r‖² for a minimiser (reverse mode through the
+    simulation, traced in the minimiser's step)."""
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
-        residuals = _with_materialised_jacobian(lambda t: _residuals_and_success(t, problem))
+        residuals = _least_squares_residuals(problem)
         return lambda theta, args: (residuals(theta), None)
     return lambda theta, args: (
         0.5 * jnp.sum(_residuals_and_success(theta, problem)[0] ** 2), None)
@@ -508,7 +551,7 @@ def _solve_starts(solver, problem: _Problem, theta_starts, max_steps):
         else:
             sol = optx.minimise(fn, solver, theta0, has_aux=True, max_steps=max_steps,
                                 throw=False)  # fmt: skip
-        return 0.5 * jnp.sum(_residuals_and_success(sol.value, problem)[0] ** 2)
+        return _loss_of(sol.value, sol.state, problem)
 
     return jax.vmap(solve_one)(theta_starts)
 
@@ -522,14 +565,10 @@ def _structs(fn, theta):
 
 @eqx.filter_jit
 def _init(solver, problem: _Problem, theta):
-    """The solver's state at θ, with the residuals, their Jacobian (forward mode) and whether
-    the simulations succeeded: called again at the optimum, the same compiled function gives
-    the covariance's Jacobian."""
+    """The solver's state at θ."""
     fn = _objective(solver, problem)
     f_struct, aux_struct = _structs(fn, theta)
-    state = solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
-    r, success, jac = _value_and_jacobian(lambda t: _residuals_and_success(t, problem), theta)
-    return state, r, jac, success
+    return solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
 
 
 def _loss_of(theta, state, problem):
@@ -562,9 +601,12 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     iterations, each one compiled once). A start whose simulation fails raises
     `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, r, J)`."""
     theta = theta0
-    state, r, _, success = _init(solver, problem, theta)
+    # Residuals and Jacobian at the start (the same compiled function gives the covariance's
+    # Jacobian at the optimum).
+    r, success, _ = _evaluate_concrete(problem, theta, True)
     if not bool(success):
         raise ValueError(start_failure(theta))
+    state = _init(solver, problem, theta)
     history = [0.5 * float(jnp.sum(r**2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     result = optx.RESULTS.successful
@@ -582,7 +624,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
                 result)
             break
     theta = _finish(solver, problem, theta, state, result)
-    _, r, jac, _ = _init(solver, problem, theta)
+    r, _, jac = _evaluate_concrete(problem, theta, True)
     return theta, history, n, bool(converged), reason, r, jac
 
 
