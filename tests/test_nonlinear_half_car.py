@@ -2,7 +2,9 @@
 car, an independent numpy/scipy reference of the same ODE on a large kerb strike, energy
 conservation without dampers, geometry gradients against finite differences, and failures."""
 
+import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -306,3 +308,93 @@ def test_bad_parameters_and_inputs_give_clear_errors():
     bad = eqx.tree_at(lambda c: c.k_1, car, -car.k_1)
     with pytest.raises(Exception, match="k_1 must be positive"):
         simulate(bad, kerb_road(0.05), X_REST).outputs.block_until_ready()
+
+
+def np_port_jacobian(q, side, geometry):
+    """∂[L_y, L_z, E_y, E_z, G_z]/∂q of one side (the chassis points rotate by side·φ)."""
+    (L_y, L_z), (E_y, E_z) = geometry["L"], geometry["E"]
+    c, s = np.cos(side * q[1]), np.sin(side * q[1])
+    jac = np.zeros((5, 4))
+    for row, (p_y, p_z) in ((0, (L_y, L_z)), (2, (E_y, E_z))):
+        jac[row + 1, 0] = 1.0  # heave lifts both points
+        jac[row, 1] = side * (-s * p_y - c * p_z)
+        jac[row + 1, 1] = side * (c * p_y - s * p_z)
+    jac[4, 2 if side == 1 else 3] = 1.0  # G_z = E_z + z_j
+    return jac
+
+
+def test_spring_rate_rows_are_the_gradient_of_beta1_and_the_kinematic_matrix_row():
+    car = make_car()
+    rng = np.random.default_rng(3)
+    # Large strokes: arms up to ~50° from horizontal, body heave and roll.
+    qs = rng.uniform(-1.0, 1.0, size=(40, 4)) * np.array([0.05, 0.08, 0.3, 0.3])
+    for q in qs:
+        beta1, rows = car.spring_rate_rows(jnp.asarray(q))
+        for j, side in enumerate((1, -1)):
+            want_beta1, want_row = np_beta1_and_gradient(q, side, SLANTED)
+            np.testing.assert_allclose(float(beta1[j]), want_beta1, rtol=1e-13)
+            np.testing.assert_allclose(rows[j], want_row, rtol=1e-11, atol=1e-13)
+            # The β̇1 row of A_m (loop elimination) at the pose, times the chassis Jacobian.
+            a_m = car.geometry.kinematic_matrix(car.pose(jnp.asarray(q), side))
+            row = np.asarray(a_m)[2] @ np_port_jacobian(q, side, SLANTED)
+            np.testing.assert_allclose(rows[j], row, rtol=1e-10, atol=1e-12)
+
+
+def test_kerb_strike_at_a_loose_tolerance_stays_within_it():
+    # The kerb's corners must be jump times of the step-size controller; stepping over them
+    # (or switching the road's slope just before one) costs accuracy at a loose tolerance.
+    height = 0.08
+    car = make_car()
+    res = simulate_nonlinear(car, kerb_road(height), initial_state=X_REST, rtol=1e-6,
+                             atol=1e-8, throw=False)  # fmt: skip
+    assert bool(res.success)
+    ref = NumpyHalfCar(SLANTED, PARAMS)
+    ts = np.asarray(res.ts)
+    edges = [0.0, KERB_START / SPEED, (KERB_START + KERB_RAMP) / SPEED, ts[-1]]
+    rates = [0.0, height * SPEED / KERB_RAMP, 0.0]
+    x, pieces = np.zeros(8), []
+    for t0, t1, rate in zip(edges[:-1], edges[1:], rates):
+        sol = scipy.integrate.solve_ivp(
+            lambda t, x: ref.rhs(x, np_kerb(t, height), np.array([rate, 0.0])), (t0, t1), x,
+            method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True,
+        )  # fmt: skip
+        inside = (ts >= t0) & ((ts < t1) | (t1 == ts[-1]))
+        pieces.append(sol.sol(ts[inside]).T)
+        x = sol.y[:, -1]
+    expected = np.concatenate(pieces)
+    scale = np.max(np.abs(expected), axis=0)
+    error = np.max(np.abs(np.asarray(res.states) - expected), axis=0) / scale
+    assert np.all(error < 1e-6), error  # the requested rtol
+
+
+def test_forward_mode_derivative_matches_finite_differences():
+    road = kerb_road(0.06)
+    car = make_car()
+
+    def rms_heave(r4):
+        # Forward mode through diffrax, as bgjax.fit takes it (checks=False, its route).
+        c = eqx.tree_at(lambda c: c.geometry.r4, car, r4)
+        res = simulate_nonlinear(c, road, initial_state=X_REST, rtol=1e-10, atol=1e-12,
+                                 adjoint=diffrax.ForwardMode(), throw=False, checks=False)
+        return jnp.sqrt(jnp.mean(res["heave_acceleration"] ** 2))
+
+    r4 = car.geometry.r4
+    _, tangent = eqx.filter_jit(lambda r: jax.jvp(rms_heave, (r,), (jnp.ones_like(r),)))(r4)
+    h = 1e-4
+    fd = (float(rms_heave(r4 + h)) - float(rms_heave(r4 - h))) / (2 * h)
+    assert abs(fd) > 1e-2
+    np.testing.assert_allclose(float(tangent), fd, rtol=1e-6)
+
+
+def test_the_default_solver_is_diffrax_tsit5_with_its_stages_written_out():
+    # The default solver unrolls Tsit5's stages for speed; it must be the same method: the
+    # same steps and, to rounding, the same states as diffrax's own Tsit5.
+    import diffrax
+
+    car, road = make_car(), kerb_road(0.08)
+    options = dict(initial_state=X_REST, rtol=1e-7, atol=1e-9)
+    ours = simulate_nonlinear(car, road, **options)
+    theirs = simulate_nonlinear(car, road, solver=diffrax.Tsit5(), **options)
+    scale = np.max(np.abs(np.asarray(theirs.states)), axis=0)
+    error = np.max(np.abs(np.asarray(ours.states) - np.asarray(theirs.states)), axis=0) / scale
+    assert np.all(error < 1e-10), error

@@ -7,11 +7,11 @@ wheel ([`bgjax.SwingAxle.solve_position`][]) and `A_m(β)` is evaluated there, s
 and potholes that swing the arms through large angles are modelled with their geometry.
 
 Only the `β̇1` row of `A_m` enters the dynamics. In the integrator's inner loop it is taken as
-what it is by definition, the Jacobian of the position kinematics `β1(L, E, G_z)` (forward-mode
-autodiff of the assembly, composed with the chassis Jacobian), rather than by the loop
-elimination's small linear solves at every evaluation: the same numbers
-([`bgjax.SwingAxle.kinematic_matrix`][] equals that Jacobian, which the tests check along a
-kerb strike) at a tenth of the cost.
+what it is by definition, the Jacobian of the position kinematics `β1(L, E, G_z)` composed with
+the chassis Jacobian, written out in closed form for both sides at once, rather than by the
+loop elimination's small linear solves at every evaluation: the same numbers
+([`bgjax.SwingAxle.kinematic_matrix`][]'s `β̇1` row times the chassis Jacobian equals it, which
+the tests check at large strokes) at a fraction of the cost.
 
 Conventions (those of the linear model, METHOD.md §3–4):
 
@@ -210,8 +210,7 @@ class NonlinearHalfCar(eqx.Module):
         return jnp.diag(jnp.stack([self.m, self.J, self.m_1, self.m_2]))
 
     def _ports(self, q, sign, wheel):
-        # `sign` ±1 and `wheel` the one-hot selector of the side's wheel in q[2:], as arrays,
-        # so that both sides run as one vmapped computation.
+        # `sign` ±1 and `wheel` the one-hot selector of the side's wheel in q[2:].
         z, phi = q[0], q[1]
         c, s = jnp.cos(sign * phi), jnp.sin(sign * phi)
         rotation = jnp.stack([jnp.stack([c, -s]), jnp.stack([s, c])])
@@ -241,16 +240,19 @@ class NonlinearHalfCar(eqx.Module):
     def arm_reach(self, q: Float[Array, " 4"]) -> Float[Array, " 2"]:
         """`|G_z − E_z| / r4` of each side at `q`: 0 for a horizontal arm, 1 at the arm's reach
         (the simulation stops at `REACH_LIMIT`)."""
-        signs, wheels = self._side_arrays(q.dtype)
-        ports = jax.vmap(self._ports, in_axes=(None, 0, 0))(q, signs, wheels)
-        return jnp.abs(ports[:, 4] - ports[:, 3]) / self.geometry.r4
+        signs = jnp.array([1.0, -1.0], dtype=q.dtype)
+        # G_z − E_z with G_z = E_z,static + z_j and E rolled by s·φ and heaved by z.
+        height = (self.E[1] + q[2:] - q[0] - signs * jnp.sin(q[1]) * self.E[0]
+                  - jnp.cos(q[1]) * self.E[1])  # fmt: skip
+        return jnp.abs(height) / self.geometry.r4
 
     def _pose(self, ports, checked: bool = False) -> tuple[SwingAxleState, Bool[Array, ""]]:
         """`(pose, ok)` at the port positions, the wheel height held inside the reach.
 
-        Unchecked (the default, used inside the solvers' loops): nothing raises and `ok`
-        reports whether the mechanism assembled. The parameter checks that could fail here
-        (link lengths) do not change along a run and are made once, outside the loops
+        Unchecked (the default): nothing raises and `ok` reports whether the mechanism
+        assembled (the solvers' loops use the closed form `_rate_terms` instead). The
+        parameter checks that could fail here (link lengths) do not change along a run and are
+        made once, outside the loops
         (`_checked` or `_valid`); a damper mount that meets `L` mid-stroke makes the column
         length zero and the state non-finite, which the simulation reports as a failure.
         """
@@ -273,20 +275,42 @@ class NonlinearHalfCar(eqx.Module):
         """
         return self._pose(self.port_positions(q, side), checked=True)[0]
 
-    def _rate_row(self, q, sign, wheel):
-        # β1(q) through the ports and the assembly; its gradient is A_m[β̇1] · ∂ports/∂q.
-        def beta1(q):
-            state, ok = self._pose(self._ports(q, sign, wheel))
-            return state.beta1, (state.beta1, ok)
+    def _rate_terms(self, q):
+        """`(β1, ∂β1/∂z, ∂β1/∂φ, ∂β1/∂z_j, ok)`, each of both sides (right, left).
 
-        row, (value, ok) = jax.jacfwd(beta1, has_aux=True)(q)
-        return value, row, ok
+        The gradient of `β1(q)` through the ports and the assembly, in closed form for both
+        sides at once: in the integrator's inner loop this costs a fraction of forward-mode
+        autodiff of the assembly (no arctan2 for β6, which β1 does not need; no per-side
+        vmap). `ok` as in `SwingAxle._assemble`: the link lengths are positive and the damper
+        mount is off `L` (the wheel height is held inside the reach, as in `_pose`).
+        """
+        r1, r2, r4 = self.geometry.r1, self.geometry.r2, self.geometry.r4
+        z, phi, wheel = q[0], q[1], q[2:]
+        signs = jnp.array([1.0, -1.0], dtype=q.dtype)
+        c, s = jnp.cos(phi), signs * jnp.sin(phi)  # cos and sin of each side's roll s·φ
+        # D − L = R(s·φ) (E − L) + r1 (cos β5, sin β5): the heave cancels.
+        p_y, p_z = self.E[0] - self.L[0], self.E[1] - self.L[1]
+        # The wheel point's height over the moved pivot, in units of the arm's length.
+        reach = (self.E[1] + wheel - z - s * self.E[0] - c * self.E[1]) / r4
+        reach = jnp.where(jnp.isfinite(reach), reach, 0.0)
+        sin5 = jnp.clip(reach, -_REACH_CLAMP, _REACH_CLAMP)
+        cos5 = jnp.sqrt(1.0 - sin5**2)  # the branch cos β5 > 0
+        d_y = c * p_y - s * p_z + r1 * cos5
+        d_z = s * p_y + c * p_z + r1 * sin5
+        rho = jnp.sqrt(d_y**2 + d_z**2)
+        # ∂β1/∂q = (d/ρ) · ∂d/∂q; sin β5 moves with the wheel height inside the clamp only.
+        inside = jnp.abs(reach) < _REACH_CLAMP
+        per_sin5 = jnp.where(inside, r1 * (d_z - d_y * sin5 / cos5) / (rho * r4), 0.0)
+        d_phi = signs * (d_y * (-s * p_y - c * p_z) + d_z * (c * p_y - s * p_z)) / rho
+        d_phi = d_phi - per_sin5 * (signs * c * self.E[0] - jnp.sin(phi) * self.E[1])
+        ok = (r1 > 0) & (r2 > 0) & (r4 > 0) & jnp.all(rho > 1e-9 * (1.0 + r1 + r2))
+        return rho - r2, -per_sin5, d_phi, per_sin5, ok
 
     def _rates(self, q):
         """`(β1, rows, ok)` of both sides, `ok` whether both mechanisms assembled."""
-        signs, wheels = self._side_arrays(q.dtype)
-        beta1, rows, ok = jax.vmap(self._rate_row, in_axes=(None, 0, 0))(q, signs, wheels)
-        return beta1, rows, jnp.all(ok)
+        beta1, d_z, d_phi, d_wheel, ok = self._rate_terms(q)
+        rows = jnp.concatenate([jnp.stack([d_z, d_phi], axis=1), jnp.diag(d_wheel)], axis=1)
+        return beta1, rows, ok
 
     def spring_rate_rows(
         self, q: Float[Array, " 4"]
@@ -294,7 +318,7 @@ class NonlinearHalfCar(eqx.Module):
         """`(β1, rows)`: both columns' extensions at `q` (right, left) and their rates over
         `q̇`, `β̇1 = rows @ q̇`; each row is `A_m[β̇1] · J`, the `β̇1` row of `A_m(β)` at the
         current pose times the chassis Jacobian `J = ∂ports/∂q` (computed as the gradient of
-        `β1(q)`, which it is by definition)."""
+        `β1(q)`, which it is by definition, in closed form)."""
         beta1, rows, _ = self._rates(as_float(q))
         return beta1, rows
 
@@ -349,24 +373,29 @@ class NonlinearHalfCar(eqx.Module):
         return x[:4], x[4:], u[:4], u[4:6], u[6:]
 
     def _elements(self, x, u, statics):
-        """Column extensions, spring-damper forces, rate rows and dynamic tyre loads."""
+        """Column extensions, spring-damper forces, the rate rows' terms (`_rate_terms`) and
+        dynamic tyre loads."""
         q, qd, _, z0, z0d = self._split(x, u)
-        beta1, rows = self.spring_rate_rows(q)
+        beta1, d_z, d_phi, d_wheel, _ = self._rate_terms(q)
         k = jnp.stack([self.k_1, self.k_2])
         b = jnp.stack([self.b_1, self.b_2])
-        force = statics.spring_force + k * (beta1 - statics.beta1) + b * (rows @ qd)
+        rate = d_z * qd[0] + d_phi * qd[1] + d_wheel * qd[2:]  # rows @ q̇
+        force = statics.spring_force + k * (beta1 - statics.beta1) + b * rate
         k_p = jnp.stack([self.k_p1, self.k_p2])
         b_p = jnp.stack([self.b_p1, self.b_p2])
         dynamic_tyre = k_p * (z0 - q[2:]) + b_p * (z0d - qd[2:])
-        return beta1, force, rows, dynamic_tyre
+        return beta1, force, (d_z, d_phi, d_wheel), dynamic_tyre
 
     def _accelerations(self, x, u, statics):
         q, _, forces, _, _ = self._split(x, u)
-        beta1, spring, rows, dynamic_tyre = self._elements(x, u, statics)
-        zero = jnp.zeros_like(self.m)
-        gravity = -self.g * jnp.stack([self.m, zero, self.m_1, self.m_2])
-        tyre = jnp.concatenate([jnp.zeros(2, dtype=q.dtype), statics.tyre_force + dynamic_tyre])
-        generalised = forces - rows.T @ spring + gravity + tyre
+        beta1, spring, (d_z, d_phi, d_wheel), dynamic_tyre = self._elements(x, u, statics)
+        # −rowsᵀ f + gravity + tyres, row by row of the rates' sparsity.
+        body = -jnp.stack([d_z @ spring, d_phi @ spring]) - self.g * jnp.stack(
+            [self.m, jnp.zeros_like(self.m)]
+        )
+        wheels = (-d_wheel * spring - self.g * jnp.stack([self.m_1, self.m_2])
+                  + statics.tyre_force + dynamic_tyre)  # fmt: skip
+        generalised = forces + jnp.concatenate([body, wheels])
         q_dd = generalised / jnp.stack([self.m, self.J, self.m_1, self.m_2])
         return q_dd, beta1, dynamic_tyre
 

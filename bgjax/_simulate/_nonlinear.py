@@ -2,14 +2,18 @@
 
 The input is the one the linear paths see ([`bgjax.simulate`][]): the road elevation `z0(t)`
 is the piecewise-linear interpolant of the samples of a [`bgjax.WheelInputs`][], `ż0(t)` its
-piecewise-constant slope, forces piecewise linear; every road sample is a jump time of the
-step-size controller. A wheel that reaches the end of its arm's travel
+piecewise-constant slope, forces piecewise linear. Every sample where the input's slope
+changes (a corner of the interpolant: on a kerb or a pothole a few, on a rough road all of
+them) is a jump time of the step-size controller; between corners the input is affine and the
+solver steps across samples, saving by dense interpolation. A wheel that reaches the end of its
+arm's travel
 (`NonlinearHalfCar`'s `REACH_LIMIT`) stops the solve (a diffrax event) and is reported as a
 failure, never as NaN.
 """
 
 import diffrax
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -17,7 +21,7 @@ import optimistix as optx
 from .._models._nonlinear_half_car import REACH_LIMIT, NonlinearHalfCar
 from .._roads import WheelInputs
 from .._types import Array, ArrayLike, Float, as_float
-from ._lti import SimulationResult, diffeqsolve_on_grid, piecewise_linear_input
+from ._lti import SimulationResult
 
 __all__ = ["simulate_nonlinear"]
 
@@ -90,13 +94,104 @@ def _rest_state(model: NonlinearHalfCar, u0: Float[Array, " 8"], checks: bool = 
     return jnp.concatenate([q0, jnp.zeros_like(q0)]), ok
 
 
+def _input_function(ts, u_start, u_end):
+    """`u(t)` affine over each interval `[ts[k], ts[k+1]]`, from `u_start[k]` to the limit
+    `u_end[k]` (uniform `ts`), for the vector field.
+
+    The interval is the one that holds `t` exactly (`ts[k] <= t < ts[k+1]`): the solver steps
+    to just before a jump time, where `floor((t - t0) / h)` may round up to the next
+    interval, and an input that switched its slope before the corner would put the corner
+    inside the step (a spurious error that makes the controller reject and shrink its steps).
+    """
+    h = ts[1] - ts[0]
+    last = ts.shape[0] - 2
+    slope = (u_end[:-1] - u_start[:-1]) / h
+
+    def u_of_t(t):
+        k = jnp.clip(jnp.floor((t - ts[0]) / h).astype(int), 0, last)
+        k = jnp.clip(k - (t < ts[k]) + (t >= ts[k + 1]), 0, last)
+        return u_start[k] + slope[k] * (t - ts[k])
+
+    return u_of_t
+
+
+def _corners(ts, u_start, u_end):
+    """The samples where the piecewise-linear input is not smooth (its value or its slope
+    changes), as a sorted array of `ts`' length: the other entries hold the previous corner
+    (or `ts[0]`, where the controller has nothing to clip), so the shape does not depend on
+    the values."""
+    # Sample k (inside the record) against the interval before it, k − 1.
+    slope = u_end - u_start
+    corner = jnp.any((u_start[1:-1] != u_end[:-2]) | (slope[1:-1] != slope[:-2]), axis=1)
+    corner = jnp.concatenate([jnp.zeros(1, bool), corner, jnp.zeros(1, bool)])
+    return jax.lax.stop_gradient(jax.lax.cummax(jnp.where(corner, ts, ts[0])))
+
+
+class _Tsit5(diffrax.Tsit5):
+    """diffrax's Tsit5 (its tableau, error estimate, FSAL and dense output) with the stages
+    written out instead of diffrax's generic stage loop: for a vector field this small, each
+    pass of that inner loop costs more than the evaluation it wraps. The same arithmetic: the
+    results agree with `diffrax.Tsit5` to rounding."""
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        tableau = self.tableau
+        dt = terms.contr(t0, t1)
+        first_step, f_last = solver_state
+        # The stored last stage is the first one, except on the first step or after a jump
+        # (decided once for a whole vmapped batch, as diffrax does).
+        fresh = eqxi.unvmap_any(first_step | made_jump)
+        f = jax.lax.cond(fresh, lambda: terms.vf(t0, y0, args), lambda: f_last)
+        ks = [terms.prod(f, dt)]
+        for c, a_row in zip(tableau.c, tableau.a_lower):
+            y = y0 + sum(float(a) * k for a, k in zip(a_row, ks))
+            t = t1 if c == 1 else t0 + float(c) * (t1 - t0)
+            f = terms.vf(t, y, args)
+            ks.append(terms.prod(f, dt))
+        # The last stage is at the solution (b_sol is the last row of the tableau).
+        y_error = sum(float(b) * k for b, k in zip(tableau.b_error, ks))
+        dense_info = dict(y0=y0, y1=y, k=jnp.stack(ks))
+        return y, y_error, dense_info, (jnp.array(False), f), diffrax.RESULTS.successful
+
+
+def _diffeqsolve(vector_field, ts, x0, jump_ts, *, solver, rtol, atol, max_steps, adjoint,
+                 event):  # fmt: skip
+    """`diffrax.diffeqsolve` from `x0` over the uniform grid `ts`, saved at `ts`, with
+    `jump_ts` the step-size controller's jump times and steps no longer than a sample
+    interval. Defaults as the linear models' diffrax path (`diffeqsolve_on_grid`): Tsit5
+    (`_Tsit5`), a PID controller at `rtol`/`atol`, `max_steps = 4·len(ts) + 4096`, recursive
+    checkpointing; `throw=False`."""
+    h = ts[1] - ts[0]
+    # No step longer than a sample interval, as when every sample is a jump time: at rest an
+    # explicit solver's steps would otherwise grow until stability, not accuracy, bounds them,
+    # and the state would wander at the `atol` level.
+    controller = diffrax.ClipStepSizeController(
+        diffrax.PIDController(rtol=rtol, atol=atol, dtmax=h), jump_ts=jump_ts
+    )
+    if max_steps is None:
+        max_steps = 4 * ts.shape[0] + 4096
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        _Tsit5() if solver is None else solver,
+        ts[0],
+        ts[-1],
+        h,
+        x0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        event=event,
+        throw=False,
+    )
+
+
 # Compiled once per model structure, grid size and solver options, whatever the values: a
 # repeated call (another road of the same length, another parameter set) does not recompile.
 @eqx.filter_jit
 def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint,
                checks=True):  # fmt: skip
     model, statics, valid = _prepare(model, checks)
-    u_of_t = piecewise_linear_input(ts, u_start, u_end)
+    u_of_t = _input_function(ts, u_start, u_end)
 
     def vector_field(t, x, args):
         # An invalid model (checks=False only) is not integrated: its state is held.
@@ -105,9 +200,9 @@ def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adj
     def out_of_reach(t, x, args, **kwargs):
         return jnp.max(model.arm_reach(x[:4])) >= REACH_LIMIT
 
-    sol = diffeqsolve_on_grid(
-        vector_field, ts, x0, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
-        adjoint=adjoint, event=diffrax.Event(out_of_reach),
+    sol = _diffeqsolve(
+        vector_field, ts, x0, _corners(ts, u_start, u_end), solver=solver, rtol=rtol,
+        atol=atol, max_steps=max_steps, adjoint=adjoint, event=diffrax.Event(out_of_reach),
     )  # fmt: skip
     xs = sol.ys
     # After a stop the saved states are inf: evaluate the outputs on finite rows only.

@@ -62,7 +62,9 @@ def simulate(
       nonlinear-geometry half car ([`bgjax.NonlinearHalfCar`][]).
     - `scan`: `"scan"` (sequential, best on a CPU) or `"associative"` (parallel prefix).
     - `solver`, `rtol`, `atol`, `max_steps`, `adjoint`: for `method="diffrax"` (default
-      `Tsit5`; every road sample is a jump time, as the input's slope changes there).
+      `Tsit5`; the samples where the input's slope changes are jump times: every sample for
+      the linear models, only the corners of the input for the nonlinear-geometry half car,
+      which steps across the samples in between).
     - `checkpoint_segment`: for `method="exact"` and long records: scan in segments of this
       many samples and let reverse mode recompute each segment's states instead of storing
       them (memory `O(T/L + L)` instead of `O(T)` states, one extra forward pass). For
