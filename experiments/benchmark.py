@@ -330,15 +330,17 @@ def _solve_ivp_run(a, b, c, d, ts, road, road_rate, x0, rtol, atol):
 
 
 def nonlinear_half_car_benchmark(config: BenchmarkConfig) -> dict:
-    """HOOK, not yet implemented: the nonlinear geometry half car against solve_ivp.
+    """The nonlinear-geometry half car (swing-axle poses solved along the ride) on a kerb
+    strike against `scipy.integrate.solve_ivp` (RK45) of an independent numpy model at equal
+    tolerance: the simulation part of `experiments.nonlinear_benchmark`, which see. A quick
+    run (a record under 10 s) leaves it to that script's own quick mode and reports SKIP."""
+    if config.road_length / config.speed < 10.0:
+        return {"status": "skipped", "reason": "quick run: see experiments.nonlinear_benchmark"}
+    from experiments.nonlinear_benchmark import simulation_benchmark
 
-    Target: bgjax's nonlinear half car (suspension geometry solved along the ride) at least
-    100× faster than `scipy.integrate.solve_ivp` at equal tolerance. The nonlinear model is
-    not in bgjax yet; when it lands, time `bgjax.simulate` of it and solve_ivp of the same
-    vector field here, and return the same keys as the other methods. Until then the target
-    is reported as SKIP.
-    """
-    return {"status": "skipped", "reason": "the nonlinear geometry half car is not in bgjax yet"}
+    sim = simulation_benchmark(False, progress=lambda s: print(f"[benchmark] nonlinear: {s}",
+                                                               flush=True))  # fmt: skip
+    return {"status": "measured", **sim}
 
 
 def _gpu_batched(car, inputs, config: BenchmarkConfig, n_steps: int, n_states: int):
@@ -600,10 +602,17 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
                 status="PASS" if ok else "FAIL",
             )
         )
-    targets.append(dict(key="nonlinear_half_car_speedup_vs_solve_ivp",
-                        target="nonlinear half car >= 100x faster than solve_ivp at equal "
-                        "tolerance", threshold=100.0, measured=None, factor_of_target=None,
-                        status="SKIP"))  # fmt: skip
+    target = "nonlinear half car >= 100x faster than solve_ivp at equal tolerance"
+    if results["nonlinear_half_car"]["status"] == "measured":
+        tight = results["nonlinear_half_car"]["runs"][-1]
+        targets.append(dict(key="nonlinear_half_car_speedup_vs_solve_ivp",
+                            target=f"{target} (rtol {tight['rtol']:g})", threshold=100.0,
+                            measured=tight["speedup"], factor_of_target=tight["speedup"] / 100.0,
+                            status="PASS" if tight["speedup"] >= 100.0 else "FAIL"))  # fmt: skip
+    else:
+        targets.append(dict(key="nonlinear_half_car_speedup_vs_solve_ivp", target=target,
+                            threshold=100.0, measured=None, factor_of_target=None,
+                            status="SKIP"))  # fmt: skip
     results["targets"] = targets
     return results
 
@@ -655,6 +664,17 @@ def markdown_table(results: dict) -> str:
         ".",
         "",
     ]
+    nl = results["nonlinear_half_car"]
+    for r in nl.get("runs", []):
+        lines += [
+            f"Nonlinear-geometry half car, kerb strike ({nl['samples']} samples, "
+            f"{nl['duration_s']:g} s), rtol {r['rtol']:g}: bgjax {1e3 * r['bgjax_s']:.2f} ms "
+            f"per run ({1e3 * r['bgjax_batched_s_per_run']:.2f} ms per run in a batch of "
+            f"{r['batch_size']}), solve_ivp RK45 {1e3 * r['scipy_s']:.1f} ms: "
+            f"{r['speedup']:.1f}x ({r['speedup_batched']:.1f}x batched); errors against DOP853 "
+            f"(rtol 1e-12) {r['bgjax_error']:.1e} and {r['scipy_error']:.1e}.",
+            "",
+        ]
     gpu = results.get("gpu")
     if gpu is None:
         lines += ["GPU: none visible to JAX on this machine.", ""]

@@ -114,6 +114,7 @@ def test_benchmark_results(run_script):
     assert g["finite_difference_check_k_s"] < 1e-5
     statuses = {t["key"]: t["status"] for t in data["targets"]}
     assert len(statuses) == 7 and set(statuses.values()) <= {"PASS", "FAIL", "SKIP"}
+    # A quick run leaves the nonlinear half car to experiments/nonlinear_benchmark.py.
     assert statuses["nonlinear_half_car_speedup_vs_solve_ivp"] == "SKIP"
     upper_bounds = {"batched_ms_per_profile", "bgjax_relative_error", "gradient_forward_ratio",
                     "single_first_call_s"}  # fmt: skip
