@@ -15,9 +15,11 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(PY) -m bgjax fit --out out/demo --force
 
+# Two workers for the two cores the suite is sized for; whole files per worker, so a file's
+# shared fixtures and compiled functions are built once.
 test: $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

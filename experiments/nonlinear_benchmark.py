@@ -315,13 +315,28 @@ def _measured_run(truth, road):
     return bgjax.RideRun(road, jnp.asarray(measured), CHANNELS, units)
 
 
+# The six identified numbers in order; a quick run frees only the two link lengths (the
+# anchors held at the truth).
+_TRUTH = np.array([AXLE["r1"], AXLE["r4"], *ANCHORS["L"], *ANCHORS["E"]])
+_QUICK_FREE = np.array([True, True, False, False, False, False])
+
+
+def _full(p, free_mask):
+    """The six numbers with the free ones from `p` and the others at the truth."""
+    full = _TRUTH.copy()
+    full[free_mask] = p
+    return full
+
+
 def _residual_scale(measured):
     return 1.0 / (np.sqrt(np.mean(measured**2, axis=0)) * np.sqrt(measured.shape[0]))
 
 
-def _reference_cost(run, p) -> float:
-    """½‖r‖² of the normalised residuals at parameters `p`, the numpy model integrated by
-    `piecewise_reference` (DOP853 at rtol 1e-12; neither route's own integrator)."""
+def _reference_cost(run, p, free_mask) -> float:
+    """½‖r‖² of the normalised residuals at the free parameters `p`, the numpy model
+    integrated by `piecewise_reference` (DOP853 at rtol 1e-12; neither route's own
+    integrator)."""
+    p = _full(p, free_mask)
     ts = np.asarray(run.ts)
     elevation, rate = np.asarray(run.road.elevation), np.asarray(run.road.elevation_rate)
     measured = np.asarray(run.measured)
@@ -331,7 +346,7 @@ def _reference_cost(run, p) -> float:
     return 0.5 * float(np.sum(r**2))
 
 
-def _scipy_fit(run, p0, lo, hi, rtol, atol):
+def _scipy_fit(run, p0, lo, hi, rtol, atol, free_mask):
     """least_squares (trf, bounds, 2-point FD Jacobian) over solve_ivp of the numpy model."""
     import scipy.optimize
 
@@ -345,6 +360,7 @@ def _scipy_fit(run, p0, lo, hi, rtol, atol):
     def residuals(p):
         # Trial geometries may blow the numpy model up (overflow, arcsin past the reach):
         # those are failed evaluations, scored like bgjax's.
+        p = _full(p, free_mask)
         with np.errstate(over="ignore", invalid="ignore"):
             car = NumpyNonlinearHalfCar(_geometry(p[0], p[1], p[2:4], p[4:6]), PARAMETERS)
             xs = solve_ivp_run(car, ts, elevation, rate, rtol, atol)
@@ -367,21 +383,25 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
 
     truth, road = _problem(quick)
     run = _measured_run(truth, road)
+    free_mask = _QUICK_FREE if quick else np.ones(6, bool)
+    want = _TRUTH[free_mask]
+    start_all = np.array([START["r1"], START["r4"], *START["L"], *START["E"]])
+    start_all = np.where(free_mask, start_all, _TRUTH)
     start = eqx.tree_at(lambda c: (c.geometry.r1, c.geometry.r4, c.L, c.E), truth,
-                        (jnp.asarray(START["r1"]), jnp.asarray(START["r4"]),
-                         jnp.asarray(START["L"]), jnp.asarray(START["E"])))  # fmt: skip
-    want = np.array([AXLE["r1"], AXLE["r4"], *ANCHORS["L"], *ANCHORS["E"]])
-    p0 = np.array([START["r1"], START["r4"], *START["L"], *START["E"]])
-    lo = np.array([FREE["geometry.r1"][0], FREE["geometry.r4"][0]] + [FREE["L"][0]] * 2
-                  + [FREE["E"][0]] * 2)  # fmt: skip
-    hi = np.array([FREE["geometry.r1"][1], FREE["geometry.r4"][1]] + [FREE["L"][1]] * 2
-                  + [FREE["E"][1]] * 2)  # fmt: skip
+                        (jnp.asarray(start_all[0]), jnp.asarray(start_all[1]),
+                         jnp.asarray(start_all[2:4]), jnp.asarray(start_all[4:6])))  # fmt: skip
+    p0 = start_all[free_mask]
+    bounds = [FREE["geometry.r1"], FREE["geometry.r4"], FREE["L"], FREE["L"], FREE["E"],
+              FREE["E"]]  # fmt: skip
+    lo = np.array([b[0] for b in bounds])[free_mask]
+    hi = np.array([b[1] for b in bounds])[free_mask]
+    free = FREE if not quick else {k: FREE[k] for k in ("geometry.r1", "geometry.r4")}
     rtol, atol = 1e-6, 1e-8  # the simulations' tolerance, both routes
 
     progress("bgjax.fit")
     steps = []
     t = time.perf_counter()
-    res = bgjax.fit(start, run, free=FREE, rtol=1e-6, atol=1e-8,
+    res = bgjax.fit(start, run, free=free, rtol=1e-6, atol=1e-8,
                     simulate_options=dict(rtol=rtol, atol=atol),
                     progress=lambda n, loss: steps.append(time.perf_counter()))  # fmt: skip
     bgjax_total = time.perf_counter() - t
@@ -392,7 +412,7 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
 
     progress("scipy least_squares over solve_ivp")
     t = time.perf_counter()
-    scipy_p, nfev, njev, scipy_ok = _scipy_fit(run, p0, lo, hi, rtol, atol)
+    scipy_p, nfev, njev, scipy_ok = _scipy_fit(run, p0, lo, hi, rtol, atol, free_mask)
     scipy_total = time.perf_counter() - t
 
     std = res.std
@@ -402,8 +422,8 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
     # evaluator, the least-squares cost of the numpy model integrated tightly (DOP853, rtol
     # 1e-12). Along a weakly identified direction (here L_z) two converged fits may sit a
     # standard error apart with the same cost; the cost tells which fits the data better.
-    cost_bgjax = _reference_cost(run, res.estimate)
-    cost_scipy = _reference_cost(run, scipy_p)
+    cost_bgjax = _reference_cost(run, res.estimate, free_mask)
+    cost_scipy = _reference_cost(run, scipy_p, free_mask)
     return {
         "samples": int(run.measured.shape[0]),
         "duration_s": float(run.ts[-1] - run.ts[0]),
@@ -512,7 +532,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run both benchmarks and write `nonlinear_benchmark.json` and `.md`.
 
-    **Arguments:** `quick` (a 0.6 s record instead of 1.2 s, one tolerance, small batches),
+    **Arguments:** `quick` (a 0.6 s record instead of 1.2 s, one tolerance, small batches,
+    only the two link lengths fitted),
     `out_dir` (default a new folder under `out/nonlinear_benchmark/`), `force` (replace
     existing result files).
 
