@@ -140,3 +140,17 @@ def test_benchmark_refuses_to_overwrite(run_script):
     with pytest.raises(FileExistsError, match="benchmark.json exists"):
         benchmark.main(quick=True, out_dir=out)
     assert (out / "benchmark.json").read_bytes() == before
+
+
+def test_half_car_matrices_are_checked_symbolically(run_script):
+    pytest.importorskip("sympy", reason="the symbolic check needs sympy (dev extra)")
+    out, _ = run_script("half_car_matrices")
+    data = json.loads((out / "half_car_matrices.json").read_text())
+    symbolic = data["half_car"]["symbolic"]
+    assert symbolic["done"]
+    entries = [e for matrix in ("K", "B") if matrix in symbolic
+               for e in symbolic[matrix].values()]  # fmt: skip
+    assert len(entries) >= 16
+    # The corrected seed equals the independent derivation everywhere; the print does not.
+    assert all(e["corrected_equals_derivation"] for e in entries)
+    assert not all(e["printed_equals_derivation"] for e in entries)
