@@ -14,6 +14,7 @@ the interval (they differ only in `z0` and `F`; `ż0` is the interval's slope). 
 a `lax.scan` (or a parallel `lax.associative_scan`); no Python loop over time steps.
 """
 
+import functools
 from typing import Literal
 
 import diffrax
@@ -93,8 +94,7 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
         return r[:n], (x, r[n:])
 
     if checkpoint_segment is None:
-        x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
-        return xs, ys, x_end
+        return _recursion(step_matrix, inputs, x0, unroll)
     n_times, width = inputs.shape
     length = int(checkpoint_segment)
     if length < 1:
@@ -114,6 +114,44 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
     xs = xs.reshape(n_segments * length, n)[:n_times]
     ys = ys.reshape(n_segments * length, ys.shape[-1])[:n_times]
     return xs, ys, x_end
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _recursion(step_matrix, inputs, x0, unroll):
+    """`[x_{k+1}; y_k] = S [x_k; w_k]` for the rows `w_k` of `inputs`: `(x_k, y_k, x_T)`.
+
+    Its derivative (the rule below) moves everything that is not the recursion itself out of
+    the loop: the tangent is `ẋ_{k+1} = Φ ẋ_k + f_k` with the forcing `f = Z Ṡᵀ + Ẇ S_wᵀ`
+    (`Z` the stacked `[x_k; w_k]`) computed as whole-record products, and JAX transposes
+    that linear recursion into a backward scan of `Φᵀ` alone. Differentiating the scan
+    directly would instead accumulate `Ṡ`'s cotangent as an outer product inside every
+    step, several times the cost of the forward pass."""
+    n = x0.shape[0]
+
+    def step(x, w):
+        r = step_matrix @ jnp.concatenate([x, w])
+        return r[:n], (x, r[n:])
+
+    x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
+    return xs, ys, x_end
+
+
+@_recursion.defjvp
+def _recursion_jvp(unroll, primals, tangents):
+    step_matrix, inputs, x0 = primals
+    d_step_matrix, d_inputs, dx0 = tangents
+    n = x0.shape[0]
+    xs, ys, x_end = _recursion(step_matrix, inputs, x0, unroll)
+    z = jnp.concatenate([xs, inputs], axis=1)
+    forcing = z @ d_step_matrix.T + d_inputs @ step_matrix[:, n:].T
+    phi, c = step_matrix[:n, :n], step_matrix[n:, :n]
+
+    def tangent_step(dx, f):
+        return phi @ dx + f, dx
+
+    dx_end, dxs = jax.lax.scan(tangent_step, dx0, forcing[:, :n], unroll=unroll)
+    dys = dxs @ c.T + forcing[:, n:]
+    return (xs, ys, x_end), (dxs, dys, dx_end)
 
 
 def _associative_scan(phi, forcing, x0):
