@@ -224,3 +224,30 @@ def test_checkpointing_gives_the_same_gradient_and_rejects_bad_segments():
         simulate(bgjax.QuarterCar(**QC), road, checkpoint_segment=0)
     with pytest.raises(ValueError, match="exact path only"):
         simulate(bgjax.QuarterCar(**QC), road, method="diffrax", checkpoint_segment=10)
+
+
+def test_forward_and_reverse_derivatives_of_the_exact_path_agree_with_differences():
+    # The exact recursion has its own derivative rule (forcing out of the loop); forward mode
+    # (what fit uses) and reverse mode must both be the derivative of the outputs.
+    road, _, _ = random_road()
+    car = bgjax.QuarterCar(**QC)
+    params = jnp.array([QC["k_s"], QC["b_s"], QC["k_t"]])
+
+    def outputs(p):
+        vehicle = eqx.tree_at(lambda c: (c.k_s, c.b_s, c.k_t), car, (p[0], p[1], p[2]))
+        return simulate(vehicle, road).outputs
+
+    jac_forward = np.asarray(jax.jit(jax.jacfwd(outputs))(params))
+    # Reverse mode: one vector-Jacobian product, checked by <v, J e_i> = (Jᵀ v)_i.
+    v = jax.random.normal(jax.random.key(3), jac_forward.shape[:-1])
+    _, pullback = jax.vjp(outputs, params)
+    (vjp,) = pullback(v)
+    h = 1e-5 * np.asarray(params)
+    for i in range(3):
+        step = jnp.zeros(3).at[i].set(h[i])
+        fd = (np.asarray(outputs(params + step)) - np.asarray(outputs(params - step))) / (2 * h[i])
+        scale = np.max(np.abs(fd))
+        assert scale > 0
+        np.testing.assert_allclose(jac_forward[..., i], fd, rtol=0, atol=1e-6 * scale)
+    expected = np.tensordot(np.asarray(v), jac_forward, axes=v.ndim)
+    np.testing.assert_allclose(np.asarray(vjp), expected, rtol=1e-10)
