@@ -197,17 +197,26 @@ def diffeqsolve_on_grid(
     max_steps: int | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
     jump_ts: Float[Array, " J"] | None = None,
+    every_sample_a_jump: bool = True,
     event: diffrax.Event | None = None,
 ) -> diffrax.Solution:
     """`diffrax.diffeqsolve` of `vector_field(t, x, args)` from `x0` over the uniform grid
-    `ts`, saved at `ts`, with every sample (and every `jump_ts`) a jump time of the
-    step-size controller (the piecewise-linear input's slope changes there). Defaults: Tsit5,
-    a PID controller at `rtol`/`atol`, `max_steps = 4·len(ts) + 4096`, recursive
-    checkpointing; `throw=False`, so the caller reads `result`."""
+    `ts`, saved at `ts`. The step-size controller's jump times are every sample (the
+    piecewise-linear input's slope changes there) and `jump_ts`; with
+    `every_sample_a_jump=False` only `jump_ts` (the input's corners, for a caller that knows
+    them), and no step is longer than a sample interval (at rest an explicit solver's steps
+    would otherwise grow until stability, not accuracy, bounds them, and the state would
+    wander at the `atol` level). Defaults: Tsit5, a PID controller at `rtol`/`atol`,
+    `max_steps = 4·len(ts) + 4096`, recursive checkpointing; `throw=False`, so the caller reads
+    `result`."""
     h = ts[1] - ts[0]
-    jumps = ts if jump_ts is None else jnp.sort(jnp.concatenate([ts, jump_ts]))
+    if every_sample_a_jump:
+        jumps = ts if jump_ts is None else jnp.sort(jnp.concatenate([ts, jump_ts]))
+        dtmax = None
+    else:
+        jumps, dtmax = jump_ts, h
     controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=rtol, atol=atol), jump_ts=jumps
+        diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax), jump_ts=jumps
     )
     if max_steps is None:
         max_steps = 4 * ts.shape[0] + 4096

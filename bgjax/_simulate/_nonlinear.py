@@ -21,7 +21,7 @@ import optimistix as optx
 from .._models._nonlinear_half_car import REACH_LIMIT, NonlinearHalfCar
 from .._roads import WheelInputs
 from .._types import Array, ArrayLike, Float, as_float
-from ._lti import SimulationResult
+from ._lti import SimulationResult, diffeqsolve_on_grid
 
 __all__ = ["simulate_nonlinear"]
 
@@ -153,38 +153,6 @@ class _Tsit5(diffrax.Tsit5):
         return y, y_error, dense_info, (jnp.array(False), f), diffrax.RESULTS.successful
 
 
-def _diffeqsolve(vector_field, ts, x0, jump_ts, *, solver, rtol, atol, max_steps, adjoint,
-                 event):  # fmt: skip
-    """`diffrax.diffeqsolve` from `x0` over the uniform grid `ts`, saved at `ts`, with
-    `jump_ts` the step-size controller's jump times and steps no longer than a sample
-    interval. Defaults as the linear models' diffrax path (`diffeqsolve_on_grid`): Tsit5
-    (`_Tsit5`), a PID controller at `rtol`/`atol`, `max_steps = 4·len(ts) + 4096`, recursive
-    checkpointing; `throw=False`."""
-    h = ts[1] - ts[0]
-    # No step longer than a sample interval, as when every sample is a jump time: at rest an
-    # explicit solver's steps would otherwise grow until stability, not accuracy, bounds them,
-    # and the state would wander at the `atol` level.
-    controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=rtol, atol=atol, dtmax=h), jump_ts=jump_ts
-    )
-    if max_steps is None:
-        max_steps = 4 * ts.shape[0] + 4096
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
-        _Tsit5() if solver is None else solver,
-        ts[0],
-        ts[-1],
-        h,
-        x0,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-        event=event,
-        throw=False,
-    )
-
-
 # Compiled once per model structure, grid size and solver options, whatever the values: a
 # repeated call (another road of the same length, another parameter set) does not recompile.
 @eqx.filter_jit
@@ -200,9 +168,10 @@ def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adj
     def out_of_reach(t, x, args, **kwargs):
         return jnp.max(model.arm_reach(x[:4])) >= REACH_LIMIT
 
-    sol = _diffeqsolve(
-        vector_field, ts, x0, _corners(ts, u_start, u_end), solver=solver, rtol=rtol,
+    sol = diffeqsolve_on_grid(
+        vector_field, ts, x0, solver=_Tsit5() if solver is None else solver, rtol=rtol,
         atol=atol, max_steps=max_steps, adjoint=adjoint, event=diffrax.Event(out_of_reach),
+        jump_ts=_corners(ts, u_start, u_end), every_sample_a_jump=False,
     )  # fmt: skip
     xs = sol.ys
     # After a stop the saved states are inf: evaluate the outputs on finite rows only.
