@@ -195,17 +195,14 @@ def test_tangent_is_the_linear_half_car_for_a_vertical_damper_and_the_small_inpu
     assert bool(ok) and np.all(gap < 1e-2), gap
 
 
-def test_large_kerb_strike_matches_an_independent_scipy_reference():
-    height = 0.08
-    car = make_car()
-    res = simulate(car, kerb_road(height), X_REST)
-    assert bool(res.success)
+def kerb_reference(height, ts):
+    """The numpy model from rest over the kerb, DOP853 at rtol 1e-10 piece by piece between
+    the kerb's corners (where the road is smooth): the states on `ts`."""
     ref = NumpyHalfCar(SLANTED, PARAMS)
-    ts = np.asarray(res.ts)
     edges = [0.0, KERB_START / SPEED, (KERB_START + KERB_RAMP) / SPEED, ts[-1]]
     rates = [0.0, height * SPEED / KERB_RAMP, 0.0]  # the road's slope on each piece
     x, pieces = np.zeros(8), []
-    for t0, t1, rate in zip(edges[:-1], edges[1:], rates):  # integrate piece by piece
+    for t0, t1, rate in zip(edges[:-1], edges[1:], rates):
         sol = scipy.integrate.solve_ivp(
             lambda t, x: ref.rhs(x, np_kerb(t, height), np.array([rate, 0.0])), (t0, t1), x,
             method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True,
@@ -213,7 +210,17 @@ def test_large_kerb_strike_matches_an_independent_scipy_reference():
         inside = (ts >= t0) & ((ts < t1) | (t1 == ts[-1]))
         pieces.append(sol.sol(ts[inside]).T)
         x = sol.y[:, -1]
-    expected = np.concatenate(pieces)
+    return np.concatenate(pieces)
+
+
+def test_large_kerb_strike_matches_an_independent_scipy_reference():
+    height = 0.08
+    car = make_car()
+    res = simulate(car, kerb_road(height), X_REST)
+    assert bool(res.success)
+    ref = NumpyHalfCar(SLANTED, PARAMS)
+    ts = np.asarray(res.ts)
+    expected = kerb_reference(height, ts)
     assert expected.shape == res.states.shape
     scale = np.max(np.abs(expected), axis=0)
     assert np.all(scale > 1e-4)  # the kerb moves every coordinate
@@ -348,20 +355,7 @@ def test_kerb_strike_at_a_loose_tolerance_stays_within_it():
     res = simulate_nonlinear(car, kerb_road(height), initial_state=X_REST, rtol=1e-6,
                              atol=1e-8, throw=False)  # fmt: skip
     assert bool(res.success)
-    ref = NumpyHalfCar(SLANTED, PARAMS)
-    ts = np.asarray(res.ts)
-    edges = [0.0, KERB_START / SPEED, (KERB_START + KERB_RAMP) / SPEED, ts[-1]]
-    rates = [0.0, height * SPEED / KERB_RAMP, 0.0]
-    x, pieces = np.zeros(8), []
-    for t0, t1, rate in zip(edges[:-1], edges[1:], rates):
-        sol = scipy.integrate.solve_ivp(
-            lambda t, x: ref.rhs(x, np_kerb(t, height), np.array([rate, 0.0])), (t0, t1), x,
-            method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True,
-        )  # fmt: skip
-        inside = (ts >= t0) & ((ts < t1) | (t1 == ts[-1]))
-        pieces.append(sol.sol(ts[inside]).T)
-        x = sol.y[:, -1]
-    expected = np.concatenate(pieces)
+    expected = kerb_reference(height, np.asarray(res.ts))
     scale = np.max(np.abs(expected), axis=0)
     error = np.max(np.abs(np.asarray(res.states) - expected), axis=0) / scale
     assert np.all(error < 1e-6), error  # the requested rtol
