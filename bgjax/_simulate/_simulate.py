@@ -73,7 +73,24 @@ def simulate(
       pass `throw=False` and read `result.success` per member.
 
     **Returns:** a [`bgjax.SimulationResult`][].
+
+    The call is compiled once per model structure, road length and options (arrays are
+    traced, everything else is static), so repeated calls with new parameter values or new
+    roads of the same length reuse the compiled function.
     """
+    return _simulate(
+        model, road, forces=forces, initial_state=initial_state,
+        outputs=None if outputs is None else tuple(outputs), method=method, scan=scan,
+        solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, adjoint=adjoint,
+        checkpoint_segment=checkpoint_segment, throw=throw,
+    )  # fmt: skip
+
+
+@eqx.filter_jit
+def _simulate(
+    model, road, *, forces, initial_state, outputs, method, scan, solver, rtol, atol,
+    max_steps, adjoint, checkpoint_segment, throw,
+) -> SimulationResult:  # fmt: skip
     if checkpoint_segment is not None and (isinstance(model, NonlinearHalfCar)
                                            or method == "diffrax"):
         raise ValueError("checkpoint_segment applies to the exact path only; for diffrax pass "
@@ -87,7 +104,6 @@ def simulate(
             rtol=rtol, atol=atol, max_steps=max_steps, adjoint=adjoint, throw=throw,
         )  # fmt: skip
         if outputs is not None:
-            outputs = tuple(outputs)
             unknown = [o for o in outputs if o not in result.output_names]
             if unknown:
                 raise ValueError(f"unknown output channels {unknown}; the model has "
@@ -101,7 +117,6 @@ def simulate(
     a, b, c, d = lm.state_space()
     names = lm.output_names
     if outputs is not None:
-        outputs = tuple(outputs)
         unknown = [o for o in outputs if o not in names]
         if unknown:
             raise ValueError(f"unknown output channels {unknown}; the model has {names}")
