@@ -251,3 +251,22 @@ def test_forward_and_reverse_derivatives_of_the_exact_path_agree_with_difference
         np.testing.assert_allclose(jac_forward[..., i], fd, rtol=0, atol=1e-6 * scale)
     expected = np.tensordot(np.asarray(v), jac_forward, axes=v.ndim)
     np.testing.assert_allclose(np.asarray(vjp), expected, rtol=1e-10)
+
+
+def test_the_input_just_before_a_sample_belongs_to_the_interval_that_holds_it():
+    # The solver steps to just before each jump time; there the input must still be the
+    # interval's own affine piece, also where the input jumps (u_end[k] != u_start[k+1]).
+    from bgjax._simulate._lti import piecewise_linear_input
+
+    rng = np.random.default_rng(4)
+    ts = np.arange(0.0, 2.0 + 1e-12, 0.01)
+    u_start, u_end = rng.normal(size=(2, ts.size, 2))
+    u_of_t = jax.jit(jax.vmap(piecewise_linear_input(jnp.asarray(ts), jnp.asarray(u_start),
+                                                     jnp.asarray(u_end))))  # fmt: skip
+    k = np.arange(ts.size - 1)
+    before = np.nextafter(ts[1:], -np.inf)
+    assert np.sum(np.floor((before - ts[0]) / (ts[1] - ts[0])) > k) > 10  # rounding bites
+    slope = (u_end[:-1] - u_start[:-1]) / (ts[1] - ts[0])
+    expected = u_start[:-1] + slope * (before - ts[k])[:, None]
+    np.testing.assert_allclose(u_of_t(jnp.asarray(before)), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(u_of_t(jnp.asarray(ts[:-1])), u_start[:-1], rtol=0, atol=0)

@@ -175,12 +175,20 @@ def piecewise_linear_input(
 ):
     """The input `u(t)` that is affine over each interval `[ts[k], ts[k+1]]`, from its value
     `u_start[k]` at the start of the interval to the limit `u_end[k]` at its end (uniform
-    `ts`). Returns a function of `t`, for a diffrax vector field."""
+    `ts`). Returns a function of `t`, for a diffrax vector field.
+
+    The interval is the one that holds `t` exactly (`ts[k] <= t < ts[k+1]`): the solver steps
+    to just before a jump time, where `floor((t - t0) / h)` may round up to the next
+    interval, and an input that switched its slope before the corner would put the corner
+    inside the step (a spurious error that makes the controller reject and shrink its steps).
+    """
     h = ts[1] - ts[0]
+    last = ts.shape[0] - 2
     slope = (u_end[:-1] - u_start[:-1]) / h
 
     def u_of_t(t):
-        k = jnp.clip(jnp.floor((t - ts[0]) / h).astype(int), 0, ts.shape[0] - 2)
+        k = jnp.clip(jnp.floor((t - ts[0]) / h).astype(int), 0, last)
+        k = jnp.clip(k - (t < ts[k]) + (t >= ts[k + 1]), 0, last)
         return u_start[k] + slope[k] * (t - ts[k])
 
     return u_of_t

@@ -21,7 +21,7 @@ import optimistix as optx
 from .._models._nonlinear_half_car import REACH_LIMIT, NonlinearHalfCar
 from .._roads import WheelInputs
 from .._types import Array, ArrayLike, Float, as_float
-from ._lti import SimulationResult, diffeqsolve_on_grid
+from ._lti import SimulationResult, diffeqsolve_on_grid, piecewise_linear_input
 
 __all__ = ["simulate_nonlinear"]
 
@@ -94,27 +94,6 @@ def _rest_state(model: NonlinearHalfCar, u0: Float[Array, " 8"], checks: bool = 
     return jnp.concatenate([q0, jnp.zeros_like(q0)]), ok
 
 
-def _input_function(ts, u_start, u_end):
-    """`u(t)` affine over each interval `[ts[k], ts[k+1]]`, from `u_start[k]` to the limit
-    `u_end[k]` (uniform `ts`), for the vector field.
-
-    The interval is the one that holds `t` exactly (`ts[k] <= t < ts[k+1]`): the solver steps
-    to just before a jump time, where `floor((t - t0) / h)` may round up to the next
-    interval, and an input that switched its slope before the corner would put the corner
-    inside the step (a spurious error that makes the controller reject and shrink its steps).
-    """
-    h = ts[1] - ts[0]
-    last = ts.shape[0] - 2
-    slope = (u_end[:-1] - u_start[:-1]) / h
-
-    def u_of_t(t):
-        k = jnp.clip(jnp.floor((t - ts[0]) / h).astype(int), 0, last)
-        k = jnp.clip(k - (t < ts[k]) + (t >= ts[k + 1]), 0, last)
-        return u_start[k] + slope[k] * (t - ts[k])
-
-    return u_of_t
-
-
 def _corners(ts, u_start, u_end):
     """The samples where the piecewise-linear input is not smooth (its value or its slope
     changes), as a sorted array of `ts`' length: the other entries hold the previous corner
@@ -159,7 +138,7 @@ class _Tsit5(diffrax.Tsit5):
 def _integrate(model, ts, u_start, u_end, x0, solver, rtol, atol, max_steps, adjoint,
                checks=True):  # fmt: skip
     model, statics, valid = _prepare(model, checks)
-    u_of_t = _input_function(ts, u_start, u_end)
+    u_of_t = piecewise_linear_input(ts, u_start, u_end)
 
     def vector_field(t, x, args):
         # An invalid model (checks=False only) is not integrated: its state is held.
