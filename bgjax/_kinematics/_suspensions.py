@@ -213,6 +213,7 @@ class SwingAxle(eqx.Module):
     def __check_init__(self):
         _check_lengths({"r1": self.r1, "r2": self.r2, "r4": self.r4})
 
+    @eqx.filter_jit
     def solve_position(self, L: ArrayLike, E: ArrayLike, G_z: ArrayLike) -> SwingAxleState:
         """Assemble the mechanism for chassis points `L`, `E` (each `(y, z)`) and wheel height
         `G_z`, on the branch with the arm pointing outboard (`cos β5 > 0`).
@@ -253,12 +254,14 @@ class SwingAxle(eqx.Module):
         state = SwingAxleState(beta5=beta5, beta6=beta6, beta1=beta1, G_y=G_y)
         return state, lengths_ok & (jnp.abs(s) < 1.0) & mount_ok
 
+    @eqx.filter_jit
     def position_outputs(self, L: ArrayLike, E: ArrayLike, G_z: ArrayLike) -> Float[Array, "4"]:
         """The position kinematics whose Jacobian `A_m` is: `[β6, β5, β1, G_y]` as a function
         of `[L_y, L_z, E_y, E_z, G_z]` (so `ω_s = β̇6`, `ω_h = β̇5`)."""
         st = self.solve_position(L, E, G_z)
         return jnp.stack([st.beta6, st.beta5, st.beta1, st.G_y])
 
+    @eqx.filter_jit
     def kinematic_matrix(self, state: SwingAxleState, *, check: bool = True) -> Float[Array, "4 5"]:
         """`A_m` of eq. (4.37): `[ω_s, ω_h, β̇1, v_Gy] = A_m [v_Ly, v_Lz, v_Ey, v_Ez, v_Gz]`.
 
@@ -349,6 +352,7 @@ class DoubleWishbone(eqx.Module):
         beta7 = jnp.arctan2(B[1] - J[1], B[0] - J[0])
         return jnp.stack([beta5, beta7, beta8])
 
+    @eqx.filter_jit
     def solve_position(
         self,
         J: ArrayLike,
@@ -403,6 +407,7 @@ class DoubleWishbone(eqx.Module):
             beta5=beta5, beta6=beta6, beta7=beta7, beta8=beta8, beta1=beta1, R_y=R_y
         )
 
+    @eqx.filter_jit
     def position_outputs(
         self, J: ArrayLike, L: ArrayLike, E: ArrayLike, R_z: ArrayLike, guess=None
     ) -> Float[Array, "6"]:
@@ -411,6 +416,7 @@ class DoubleWishbone(eqx.Module):
         st = self.solve_position(J, L, E, R_z, guess)
         return jnp.stack([st.beta5, st.beta6, st.beta7, st.beta8, st.beta1, st.R_y])
 
+    @eqx.filter_jit
     def kinematic_matrix(self, state: DoubleWishboneState) -> Float[Array, "6 7"]:
         """`A_m` of eq. (4.44):
         `[ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] = A_m [v_Jy, v_Jz, v_Ly, v_Lz, v_Ey, v_Ez, v_Rz]`."""

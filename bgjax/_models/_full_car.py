@@ -177,6 +177,7 @@ class FullCar(AbstractLinearVehicle):
         zero = jnp.zeros_like(self.m_s)
         return -g * jnp.concatenate([jnp.stack([self.m_s, zero, zero]), self.m_u])
 
+    @eqx.filter_jit
     def linear_model(self) -> LinearRideModel:
         """The full car as a [`bgjax.LinearRideModel`][].
 

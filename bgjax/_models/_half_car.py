@@ -151,6 +151,7 @@ class HalfCar(AbstractLinearVehicle):
         """Generalised gravity force on `q = [z, φ, z_1, z_2]` [N, N m]."""
         return -g * jnp.stack([self.m, jnp.zeros_like(self.m), self.m_1, self.m_2])
 
+    @eqx.filter_jit
     def linear_model(self) -> LinearRideModel:
         """The half car as a [`bgjax.LinearRideModel`][]."""
         car = self._checked()

@@ -421,6 +421,7 @@ class LinearRideModel(eqx.Module):
             + tuple(f"{name}_velocity" for name in self.road_inputs)
         )
 
+    @eqx.filter_jit
     def mbk(self) -> tuple[Float[Array, "n_q n_q"], Float[Array, "n_q n_q"],
                            Float[Array, "n_q n_q"]]:
         """The mass, damping and stiffness matrices (seed eqs. 4.54–4.55).
@@ -437,6 +438,7 @@ class LinearRideModel(eqx.Module):
         # Symmetrise: the products are symmetric in exact arithmetic only.
         return self.mass, _symmetric(damping), _symmetric(stiffness)
 
+    @eqx.filter_jit
     def input_matrices(self) -> tuple[Float[Array, "n_q n_f"], Float[Array, "n_q n_r"],
                                       Float[Array, "n_q n_r"]]:
         """The input matrices of `M q̈ + B q̇ + K q = E F + K̄_p z0 + B̄_p ż0`.
@@ -463,6 +465,7 @@ class LinearRideModel(eqx.Module):
                                         for n in (n_q, n_e, n_q, n_q, n_f, n_r, n_r)))
         return OutputCoefficients(*(jnp.stack(column) for column in zip(*rows)))
 
+    @eqx.filter_jit
     def state_space(self) -> tuple[Float[Array, "n_x n_x"], Float[Array, "n_x n_u"],
                                    Float[Array, "n_y n_x"], Float[Array, "n_y n_u"]]:
         """The Lagrangian state space (seed eqs. 4.58–4.61).
@@ -508,6 +511,7 @@ class LinearRideModel(eqx.Module):
         )
         return a, b, c, d
 
+    @eqx.filter_jit
     def power_variable_state_space(
         self,
     ) -> tuple[Float[Array, "n_x n_x"], Float[Array, "n_x n_u"], Float[Array, "n_y n_x"],

@@ -81,6 +81,7 @@ class QuarterCar(AbstractLinearVehicle):
         """Generalised gravity force on `q = [z_s, z_u]` [N]."""
         return -g * jnp.stack([self.m_s, self.m_u])
 
+    @eqx.filter_jit
     def linear_model(self) -> LinearRideModel:
         """The quarter car as a [`bgjax.LinearRideModel`][].
 

@@ -11,25 +11,32 @@ __all__ = ["AbstractLinearVehicle"]
 
 
 class AbstractLinearVehicle(eqx.Module):
-    """A vehicle with a linear closed model (`QuarterCar`, `HalfCar`, `FullCar`)."""
+    """A vehicle with a linear closed model (`QuarterCar`, `HalfCar`, `FullCar`).
+
+    Its closed forms are compiled once per vehicle structure (`eqx.filter_jit`): repeated
+    calls with new parameter values reuse them."""
 
     @abc.abstractmethod
     def linear_model(self) -> LinearRideModel:
         """The vehicle's junction structure with its fields attached."""
 
+    @eqx.filter_jit
     def mbk(self):
         """`(M, B, K)` of `M q̈ + B q̇ + K q = E F + K̄_p z0 + B̄_p ż0` (seed 4.53–4.57)."""
         return self.linear_model().mbk()
 
+    @eqx.filter_jit
     def input_matrices(self):
         """`(E, K̄_p, B̄_p)`; see [`bgjax.LinearRideModel.input_matrices`][]."""
         return self.linear_model().input_matrices()
 
+    @eqx.filter_jit
     def state_space(self):
         """Lagrangian state space `(A, B, C, D)`, `x = [q, q̇]`, `u = [F, z0, ż0]`
         (seed 4.58–4.61)."""
         return self.linear_model().state_space()
 
+    @eqx.filter_jit
     def power_variable_state_space(self):
         """Power-variable state space `(A, B, C, D)`, `x = [p, δ]` (momenta, deflections)."""
         return self.linear_model().power_variable_state_space()
