@@ -84,7 +84,7 @@ def test_bad_sweep_input():
         bgjax.sweep(build, PARAMS, [roads()[0], short], SPEEDS, layout="quarter_car")
 
 
-def test_sharded_sweep_matches_one_device(result):
+def test_sharded_sweep_matches_one_device(result, tmp_path):
     script = textwrap.dedent(
         """
         import jax, numpy as np, sys
@@ -98,11 +98,11 @@ def test_sharded_sweep_matches_one_device(result):
         np.save(sys.argv[2], res.metrics["comfort_wk"])
         """
     )
-    out = Path(os.environ.get("TMPDIR", "/tmp")) / f"sharded_{os.getpid()}.npy"
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = tmp_path / "sharded.npy"
+    flags = os.environ.get("XLA_FLAGS", "")
+    env = dict(os.environ, XLA_FLAGS=f"{flags} --xla_force_host_platform_device_count=4")
     subprocess.run(
         [sys.executable, "-c", script, str(Path(__file__).parent), str(out)],
         env=env, check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     np.testing.assert_allclose(np.load(out), result.metrics["comfort_wk"], rtol=1e-12)
-    out.unlink()
