@@ -128,8 +128,12 @@ def _recursion(step_matrix, inputs, x0, unroll):
     step, several times the cost of the forward pass."""
     n = x0.shape[0]
 
+    # Row-vector products (`z Sᵀ`): under vmap the batch stacks as rows, one plain
+    # matrix product per step with no transposes.
+    step_matrix_t = step_matrix.T
+
     def step(x, w):
-        r = step_matrix @ jnp.concatenate([x, w])
+        r = jnp.concatenate([x, w]) @ step_matrix_t
         return r[:n], (x, r[n:])
 
     x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
@@ -146,8 +150,10 @@ def _recursion_jvp(unroll, primals, tangents):
     forcing = z @ d_step_matrix.T + d_inputs @ step_matrix[:, n:].T
     phi, c = step_matrix[:n, :n], step_matrix[n:, :n]
 
+    phi_t = phi.T
+
     def tangent_step(dx, f):
-        return phi @ dx + f, dx
+        return dx @ phi_t + f, dx
 
     dx_end, dxs = jax.lax.scan(tangent_step, dx0, forcing[:, :n], unroll=unroll)
     dys = dxs @ c.T + forcing[:, n:]
