@@ -7,6 +7,7 @@ Not a script: it has no `main`, and its name starts with `_`, so the experiment 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import io
 import math
@@ -15,8 +16,8 @@ import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-__all__ = ["check_finite", "default_out_dir", "figure_png", "refuse_existing", "run_cli",
-           "write_atomic", "write_outputs"]
+__all__ = ["check_finite", "default_out_dir", "figure_png", "jit_if_quick", "quick_compilation",
+           "refuse_existing", "run_cli", "write_atomic", "write_outputs"]
 
 #: The message of `refuse_existing`; `{path}` is the existing path.
 EXISTS_MESSAGE = "{path} exists; pass force=True (--force) to replace it"
@@ -90,6 +91,47 @@ def figure_png(fig, dpi: int = 110) -> bytes:
     fig.savefig(png, format="png", dpi=dpi)
     plt.close(fig)
     return png.getvalue()
+
+
+@contextlib.contextmanager
+def quick_compilation(quick: bool):
+    """While `quick`, compile with most of XLA's optimisations off; otherwise do nothing.
+
+    A quick run exists to prove that a script runs and writes well-formed results, and its
+    time goes almost entirely into compiling (the programs themselves run for milliseconds):
+    `jax_disable_most_optimizations` (XLA's backend optimisation level 0, no expensive LLVM
+    passes) cuts the big compilations by about 40 %, and by about a fifth on top of the test
+    suite's own `--xla_backend_optimization_level=0` (tests/conftest.py); the compiled
+    programs may run slower, and their floating-point results can differ in the last bits.
+    The timings a quick run reports are not representative anyway. The flag is restored on
+    exit; what was compiled meanwhile stays in JAX's in-memory caches (a later call of the
+    same function with the same shapes in the same process reuses it). A full run
+    (`quick=False`) compiles with the defaults.
+    """
+    if not quick:
+        yield
+        return
+    import jax
+
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", True)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
+def jit_if_quick(quick: bool, fn: Callable) -> Callable:
+    """`jax.jit(fn)` while `quick`, else `fn` itself (for setup code such as road synthesis).
+
+    Run eagerly, JAX compiles every operation on its first use, one by one, which in a quick
+    run costs more than compiling `fn` once; a full run keeps the eager code as it is.
+    """
+    if not quick:
+        return fn
+    import jax
+
+    return jax.jit(fn)
 
 
 def check_finite(tree, where: str = "results", label: str = "") -> None:

@@ -35,6 +35,11 @@ first-order filter per mode (`scipy.signal.lfilter`). It is cross-checked agains
 at rtol 1e-12, interval by interval, on the first samples of the record; that discrepancy is
 reported too. Errors are `max_t |x − x_exact| / max_t |x_exact|` per state, worst state.
 
+`--quick` proves the script runs and checks every method against the exact solution: 1 s of
+road, 16 profiles, few repeats, no separate forward timing (the gradient / forward ratio and
+the nonlinear half car report SKIP), compiled with most XLA optimisations off. Its timings
+are not representative.
+
 Run: `python -m experiments.benchmark [--quick] [--out DIR] [--force]`.
 """
 
@@ -56,6 +61,7 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    quick_compilation,
     refuse_existing,
     run_cli,
     write_outputs,
@@ -89,6 +95,13 @@ class BenchmarkConfig:
     - `check_intervals`: intervals of the DOP853 cross-check of the exact solution.
     - `error_members`: members of the batch whose error against the exact solution is checked.
     - `seed`: seed of the road profiles.
+    - `time_forward`: compile and time the forward evaluation of the gradient's scalar on its
+      own (the gradient / forward ratio). Without it (quick runs) the ratio is not measured
+      (its target reports SKIP) and the finite-difference check of the gradient evaluates
+      the scalar from the one-profile simulation, whose compilation is already there.
+    - `compiled_setup`: synthesise the one-profile road by one compiled call (quick runs:
+      run eagerly, JAX compiles each of its operations on first use, which takes longer);
+      a full run synthesises it eagerly.
     """
 
     road_length: float = 200.0
@@ -103,10 +116,14 @@ class BenchmarkConfig:
     check_intervals: int = 200
     error_members: int = 8
     seed: int = 0
+    time_forward: bool = True
+    compiled_setup: bool = False
 
     @classmethod
     def quick(cls) -> BenchmarkConfig:
-        """1 s of road, 16 profiles, few repeats: every path exercised in well under a minute."""
+        """1 s of road, 16 profiles, few repeats, no separate forward timing: every method
+        and the gradient exercised and checked against the exact solution, in well under a
+        minute."""
         return cls(
             road_length=20.0,
             n_profiles=16,
@@ -114,6 +131,8 @@ class BenchmarkConfig:
             repeats_slow=2,
             check_intervals=40,
             error_members=4,
+            time_forward=False,
+            compiled_setup=True,
         )
 
 
@@ -407,7 +426,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             return bgjax.wheel_inputs(road, config.speed, layout="full_car", wheelbase=wheelbase)
 
         progress("road profiles")
-        inputs = make_inputs(jax.random.key(config.seed))
+        inputs = (jax.jit(make_inputs) if config.compiled_setup else make_inputs)(
+            jax.random.key(config.seed))
         keys = jax.random.split(jax.random.key(config.seed + 1), config.n_profiles)
         batch = jax.jit(jax.vmap(make_inputs))(keys)
         ts = np.asarray(inputs.ts)
@@ -545,10 +565,18 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             ride = bgjax.simulate(vehicle, i, outputs=["heave_acceleration"])
             return jnp.mean(ride["heave_acceleration"] ** 2)
 
-        forward = eqx.filter_jit(loss)
         gradient = eqx.filter_jit(eqx.filter_grad(loss))
-        first_forward = _timed(lambda: forward(car, inputs))
-        t_forward, _ = _median_time(lambda: forward(car, inputs), config.repeats_fast)
+        if config.time_forward:
+            forward = eqx.filter_jit(loss)
+            first_forward = _timed(lambda: forward(car, inputs))
+            t_forward, _ = _median_time(lambda: forward(car, inputs), config.repeats_fast)
+        else:  # the same scalar from the one-profile simulation (compiled above), untimed
+
+            def forward(vehicle, i):
+                heave = np.asarray(single(vehicle, i)["heave_acceleration"])
+                return np.mean(heave**2)
+
+            first_forward = t_forward = None
         first_gradient = _timed(lambda: gradient(car, inputs))
         t_gradient, _ = _median_time(lambda: gradient(car, inputs), config.repeats_fast)
         grads = gradient(car, inputs)
@@ -564,7 +592,7 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             "n_parameters": int(sum(x.size for x in leaves)),
             "forward_s": t_forward,
             "gradient_s": t_gradient,
-            "ratio": t_gradient / t_forward,
+            "ratio": None if t_forward is None else t_gradient / t_forward,
             "forward_first_call_s": first_forward,
             "gradient_first_call_s": first_gradient,
             "gradient_compile_s": max(first_gradient - t_gradient, 0.0),
@@ -589,6 +617,10 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
     targets = []
     for key, description, threshold, kind in TARGETS:
         value = measured[key]
+        if value is None:  # not measured in this run (the forward timing of a quick run)
+            targets.append(dict(key=key, target=description, threshold=threshold,
+                                measured=None, factor_of_target=None, status="SKIP"))
+            continue
         ok = value <= threshold if kind == "max" else value >= threshold
         # How far off: the factor by which the measurement misses (or beats) the target.
         factor = value / threshold if kind == "max" else threshold / value
@@ -651,10 +683,12 @@ def markdown_table(results: dict) -> str:
             f"| {_fmt(m['speedup_vs_lsim'])} | {_fmt(m['relative_error'], '.2e')} |"
         )
     g, r = results["gradient"], results["reference"]
+    forward = ("not timed (quick)" if g["forward_s"] is None
+               else f"{_fmt(1e3 * g['forward_s'])} ms")  # fmt: skip
     lines += [
         "",
         f"Gradient of the {g['scalar']} w.r.t. {g['n_parameters']} car parameters: forward "
-        f"{_fmt(1e3 * g['forward_s'])} ms, reverse-mode gradient {_fmt(1e3 * g['gradient_s'])} "
+        f"{forward}, reverse-mode gradient {_fmt(1e3 * g['gradient_s'])} "
         f"ms, ratio {_fmt(g['ratio'])} (gradient first call {_fmt(g['gradient_first_call_s'])} "
         f"s; central-difference check along k_s: {_fmt(g['finite_difference_check_k_s'], '.1e')}"
         ").",
@@ -701,7 +735,10 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
     **Arguments:**
 
-    - `quick`: 1 s of road, 16 profiles, few repeats (every path, well under a minute).
+    - `quick`: 1 s of road, 16 profiles, few repeats, no separate forward timing, compiled
+      with most XLA optimisations off (`experiments._common.quick_compilation`): every
+      method and its error against the exact solution, and the gradient's
+      finite-difference check, in well under a minute; the timings are not representative.
     - `out_dir`: output folder; default a new timestamped folder under `out/benchmark/`
       (relative to the current directory). Existing result files there are never replaced
       unless `force=True`.
@@ -718,7 +755,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     names = (out / "benchmark.json", out / "benchmark.md")
     refuse_existing(names, force)  # refuse before spending minutes on the run
     config = BenchmarkConfig.quick() if quick else BenchmarkConfig()
-    results = run_benchmark(config, progress=lambda s: print(f"[benchmark] {s}", flush=True))
+    with quick_compilation(quick):
+        results = run_benchmark(config,
+                                progress=lambda s: print(f"[benchmark] {s}", flush=True))
     results["quick"] = quick
     check_finite(results, label="benchmark result ")
     table = markdown_table(results)

@@ -9,7 +9,8 @@ Lagrangian, optax Adam). The comfort / road-holding Pareto front is then compute
 batched optimisation over the weights.
 
 Writes `design.json`, `table.txt`, `history.png` and `pareto_front.png`; quick mode skips
-the single design and keeps the Pareto sweep.
+the single design and keeps the Pareto sweep (short roads, two speeds, 25 steps, three
+weights), compiled with most XLA optimisations off.
 
     python -m experiments.design_demo [--quick] [--out DIR] [--force]
 """
@@ -21,7 +22,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from experiments._common import default_out_dir, refuse_existing, run_cli
+from experiments._common import (
+    default_out_dir,
+    jit_if_quick,
+    quick_compilation,
+    refuse_existing,
+    run_cli,
+)
 
 jax.config.update("jax_enable_x64", True)
 
@@ -41,8 +48,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
          force: bool = False) -> Path:
     """Run the design and the Pareto sweep and write the report; returns its folder.
 
-    - `quick`: 10 m roads, two speeds, 25 steps, three weights and no separate design (a
-      smoke run, seconds).
+    - `quick`: 10 m roads, two speeds, 25 steps, three weights and no separate design,
+      compiled with most XLA optimisations off (`experiments._common.quick_compilation`): a
+      smoke run, seconds.
     - `out_dir`: the report folder (default: a new timestamped folder under
       `out/design_demo/`); an existing one is kept unless `force=True`.
     """
@@ -52,8 +60,10 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
     length, speeds = (10.0, [10.0, 30.0]) if quick else (100.0, [10.0, 20.0, 30.0])
     steps, weights = (25, np.array([0.0, 0.5, 1.0])) if quick else (
         300, np.linspace(0.0, 1.0, 9))
-    roads = [bgjax.iso8608_profile(jax.random.key(i), length=length, spacing=0.05,
-                                   road_class=c, tracks=bgjax.IndependentTracks())
+    # A class's roughness as an argument: in a quick run, one compilation for all three roads.
+    profile = jit_if_quick(quick, lambda key, roughness: bgjax.iso8608_profile(
+        key, length=length, spacing=0.05, roughness=roughness, tracks=bgjax.IndependentTracks()))
+    roads = [profile(jax.random.key(i), bgjax.iso8608_roughness(c))
              for i, c in enumerate(CLASSES)]
     labels = [f"ISO 8608 class {c}" for c in CLASSES]
     car = bgjax.example_half_car()
@@ -66,7 +76,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
         print(result.format_table(), flush=True)
     print(f"[design_demo] Pareto front over {weights.size} weights (one batched run)",
           flush=True)
-    front = pareto_front(car, roads, speeds, weights=weights, progress=not quick, **common)
+    with quick_compilation(quick):
+        front = pareto_front(car, roads, speeds, weights=weights, progress=not quick, **common)
     print(front.format_table(), flush=True)
     folder = write_design_report(out, result, front, force=force,
                                  extra={"vehicle": "example_half_car", "speeds": speeds,

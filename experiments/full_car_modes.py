@@ -31,7 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments._common import default_out_dir, figure_png, refuse_existing, run_cli, write_outputs
+from experiments._common import (
+    default_out_dir,
+    figure_png,
+    quick_compilation,
+    refuse_existing,
+    run_cli,
+    write_outputs,
+)
 
 __all__ = ["main", "numpy_full_car", "modal_table"]
 
@@ -326,7 +333,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
     **Arguments:**
 
-    - `quick`: two tyre stiffnesses in the rigid-tyre convergence check instead of four.
+    - `quick`: two tyre stiffnesses in the rigid-tyre convergence check instead of four,
+      compiled with most XLA optimisations off (`experiments._common.quick_compilation`).
     - `out_dir`: output folder; default a new timestamped folder under `out/full_car_modes/`.
       Existing result files are never replaced unless `force`.
     - `force`: allow replacing the result files in `out_dir`.
@@ -341,7 +349,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
     names = [out / f"{NAME}.{ext}" for ext in ("json", "md", "png")]
     refuse_existing(names, force)
-    results = dict(quick=quick, **analyse(2 if quick else len(TYRE_SCALES)))
+    with quick_compilation(quick):
+        results = dict(quick=quick, **analyse(2 if quick else len(TYRE_SCALES)))
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"
     table = markdown(results)
     png = figure_png(figure(results))

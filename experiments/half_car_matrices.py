@@ -43,6 +43,7 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    quick_compilation,
     refuse_existing,
     run_cli,
     write_outputs,
@@ -473,7 +474,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     **Arguments:**
 
     - `quick`: 64 random parameter points (and 64 poses/motions for the other typos) instead
-      of 2000.
+      of 2000, compiled with most XLA optimisations off
+      (`experiments._common.quick_compilation`).
     - `out_dir`: output folder; default a new timestamped folder under
       `out/half_car_matrices/`. Existing result files are never replaced unless `force`.
     - `force`: allow replacing the result files in `out_dir`.
@@ -489,7 +491,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     names = [out / f"{NAME}.json", out / f"{NAME}.md"]
     refuse_existing(names, force)
     n = 64 if quick else 2000
-    results = dict(quick=quick, half_car=check_half_car(n), other_typos=check_other_typos(n))
+    with quick_compilation(quick):
+        results = dict(quick=quick, half_car=check_half_car(n), other_typos=check_other_typos(n))
     check_finite(results)
     table = markdown(results)
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"

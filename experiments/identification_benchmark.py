@@ -14,6 +14,10 @@ Both are scored by the largest relative parameter error against the truth. The t
 issue: bgjax at least 5× faster excluding compilation and no slower including it, at equal or
 better accuracy. The nonlinear-geometry case is not benchmarked yet.
 
+`--quick` proves the script runs, it does not measure: a 3 s record (its road synthesised by
+one compiled call), the synthetic data made by the lsim route at the truth instead of
+`bgjax.simulate` (one compilation fewer), everything compiled with most XLA optimisations off.
+
     python -m experiments.identification_benchmark [--quick] [--out DIR] [--force]
 """
 
@@ -25,7 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments._common import default_out_dir, refuse_existing, run_cli, write_outputs
+from experiments._common import (
+    default_out_dir,
+    jit_if_quick,
+    quick_compilation,
+    refuse_existing,
+    run_cli,
+    write_outputs,
+)
 
 NAME = "identification_benchmark"
 
@@ -36,12 +47,20 @@ def _problem(quick: bool):
     import bgjax
 
     truth = bgjax.example_full_car()
-    road = bgjax.iso8608_profile(jax.random.key(2), length=30.0 if quick else 100.0,
-                                 spacing=0.05, road_class="C", tracks=bgjax.IndependentTracks())
-    inputs = bgjax.wheel_inputs(road, 10.0, layout="full_car", wheelbase=2.6)
+
+    def make_inputs(key):
+        road = bgjax.iso8608_profile(key, length=30.0 if quick else 100.0, spacing=0.05,
+                                     road_class="C", tracks=bgjax.IndependentTracks())
+        return bgjax.wheel_inputs(road, 10.0, layout="full_car", wheelbase=2.6)
+
+    inputs = jit_if_quick(quick, make_inputs)(jax.random.key(2))
     channels = ("heave_acceleration", "roll_acceleration", "pitch_acceleration") + tuple(
         f"suspension_deflection_{c}" for c in bgjax.CORNERS)
-    sim = np.asarray(bgjax.simulate(truth, inputs, outputs=channels).outputs)
+    want = np.concatenate([np.asarray(truth.k_s), np.asarray(truth.b_s)])
+    if quick:  # the scipy route's simulation at the truth (exact for the same input too)
+        sim = _lsim_model(truth, inputs, channels)(want)
+    else:
+        sim = np.asarray(bgjax.simulate(truth, inputs, outputs=channels).outputs)
     rng = np.random.default_rng(3)
     meas = sim + 0.05 * sim.std(axis=0) * rng.normal(size=sim.shape)
     run = bgjax.RideRun(inputs, meas, channels,
@@ -49,22 +68,20 @@ def _problem(quick: bool):
     sign = np.array([1.0, -1.0, 1.0, -1.0])
     k0 = np.asarray(truth.k_s) * (1 + 0.4 * sign)
     b0 = np.asarray(truth.b_s) * (1 - 0.4 * sign)
-    want = np.concatenate([np.asarray(truth.k_s), np.asarray(truth.b_s)])
     return truth, run, channels, np.concatenate([k0, b0]), want
 
 
-def _scipy_fit(truth, run, channels, p0):
-    """least_squares over lsim, in log-parameters like bgjax, residuals normalised alike."""
+def _lsim_model(truth, road, channels):
+    """`simulate(p)`: the channels over `road` by `scipy.signal.lsim` of the car's state space
+    at `k_s = p[:4]`, `b_s = p[4:]`, from the static equilibrium."""
     import equinox as eqx
-    import scipy.optimize
     import scipy.signal
 
     names = truth.linear_model().output_names
     rows = [names.index(c) for c in channels]
-    ts = np.asarray(run.ts)
-    z0 = np.asarray(run.road.elevation)
-    meas = np.asarray(run.measured)
-    scale = 1.0 / (np.sqrt(np.mean(meas**2, axis=0)) * np.sqrt(meas.shape[0]))
+    ts = np.asarray(road.ts)
+    z0 = np.asarray(road.elevation)
+    slope = np.asarray(road.elevation_rate)
 
     def simulate(p):
         car = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (p[:4], p[4:]))
@@ -79,8 +96,18 @@ def _scipy_fit(truth, run, channels, p0):
         q0 = np.linalg.solve(k, k_road @ z0[0])
         x0 = np.concatenate([q0, np.zeros_like(q0)]) - b_v @ z0[0]
         _, y, _ = scipy.signal.lsim(system, z0, ts, X0=x0)
-        slope = np.asarray(run.road.elevation_rate)
         return y + slope @ d_v.T
+
+    return simulate
+
+
+def _scipy_fit(truth, run, channels, p0):
+    """least_squares over lsim, in log-parameters like bgjax, residuals normalised alike."""
+    import scipy.optimize
+
+    meas = np.asarray(run.measured)
+    scale = 1.0 / (np.sqrt(np.mean(meas**2, axis=0)) * np.sqrt(meas.shape[0]))
+    simulate = _lsim_model(truth, run.road, channels)
 
     def residuals(theta):
         return ((simulate(p0 * np.exp(theta)) - meas) * scale).reshape(-1)
@@ -94,8 +121,10 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run both fits and write `identification_benchmark.json` and `.md`.
 
-    **Arguments:** `quick` (a 3 s record instead of 10 s), `out_dir` (default a new folder
-    under `out/identification_benchmark/`), `force` (replace existing result files).
+    **Arguments:** `quick` (a 3 s record instead of 10 s, data from the lsim route, most XLA
+    optimisations off: see the module's docstring),
+    `out_dir` (default a new folder under `out/identification_benchmark/`), `force` (replace
+    existing result files).
 
     **Returns:** the results dict, with `"files"` naming the files written.
     """
@@ -109,21 +138,25 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
     names = [out / f"{NAME}.json", out / f"{NAME}.md"]
     refuse_existing(names, force)
-    truth, run, channels, p0, want = _problem(quick)
-    start = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (p0[:4], p0[4:]))
+    with quick_compilation(quick):
+        truth, run, channels, p0, want = _problem(quick)
+        start = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (p0[:4], p0[4:]))
 
-    # Iterations alone: from the end of the first (compiling) iteration to the last one,
-    # scaled to all iterations; the total includes every compilation.
-    steps = []
-    t = time.perf_counter()
-    first = bgjax.fit(start, run, free=["k_s", "b_s"],
-                      progress=lambda n, loss: steps.append(time.perf_counter()))
-    bgjax_total = time.perf_counter() - t
-    per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
-    bgjax_iterations = per_step * len(steps)
-    t = time.perf_counter()
-    scipy_p, nfev = _scipy_fit(truth, run, channels, p0)
-    scipy_total = time.perf_counter() - t
+        # Iterations alone: from the end of the first (compiling) iteration to the last one,
+        # scaled to all iterations; the total includes every compilation.
+        steps = []
+        t = time.perf_counter()
+        first = bgjax.fit(start, run, free=["k_s", "b_s"],
+                          progress=lambda n, loss: steps.append(time.perf_counter()))
+        bgjax_total = time.perf_counter() - t
+        per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
+        bgjax_iterations = per_step * len(steps)
+        # The scipy route takes its state space from bgjax's compiled closed forms: compile
+        # them before its clock starts, so that scipy is timed on its own work.
+        _lsim_model(truth, run.road, channels)(p0)
+        t = time.perf_counter()
+        scipy_p, nfev = _scipy_fit(truth, run, channels, p0)
+        scipy_total = time.perf_counter() - t
 
     err_bgjax = float(np.max(np.abs(first.estimate / want - 1)))
     err_scipy = float(np.max(np.abs(scipy_p / want - 1)))

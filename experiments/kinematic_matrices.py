@@ -41,7 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments._common import default_out_dir, figure_png, refuse_existing, run_cli, write_outputs
+from experiments._common import (
+    default_out_dir,
+    figure_png,
+    quick_compilation,
+    refuse_existing,
+    run_cli,
+    write_outputs,
+)
 
 __all__ = ["main", "sweep_swing_axle", "sweep_double_wishbone"]
 
@@ -299,7 +306,7 @@ def sweep_double_wishbone(n_poses: int, approach: tuple[int, ...] = (2, 3, 4),
 
     def try_solve(R_z, guess):
         try:
-            st = jax.block_until_ready(solve(jnp.asarray(R_z), jnp.asarray(guess)))
+            st = jax.block_until_ready(solve(jnp.asarray(R_z, float), jnp.asarray(guess, float)))
         except eqx.EquinoxRuntimeError as error:
             if not _is_assembly_error(error):
                 raise
@@ -546,7 +553,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     **Arguments:**
 
     - `quick`: 41 uniform poses per mechanism (plus 6 closing in on the ends of the range)
-      instead of 401 (plus 10).
+      instead of 401 (plus 10), compiled with most XLA optimisations off
+      (`experiments._common.quick_compilation`).
     - `out_dir`: output folder; default a new timestamped folder under
       `out/kinematic_matrices/`. Existing result files are never replaced unless `force`.
     - `force`: allow replacing the result files in `out_dir`.
@@ -562,8 +570,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     names = [out / f"{NAME}.{ext}" for ext in ("json", "md", "png")]
     refuse_existing(names, force)
     n, approach = (41, (2, 3, 4)) if quick else (401, (2, 3, 4, 5, 6))
-    results = dict(quick=quick, swing_axle=sweep_swing_axle(n, approach),
-                   double_wishbone=sweep_double_wishbone(n, approach))  # fmt: skip
+    with quick_compilation(quick):
+        results = dict(quick=quick, swing_axle=sweep_swing_axle(n, approach),
+                       double_wishbone=sweep_double_wishbone(n, approach))  # fmt: skip
     results["summary"] = {k: summarise(results[k]) for k in ("swing_axle", "double_wishbone")}
     results["thresholds"] = dict(determinant_ratio=DETERMINANT_THRESHOLD,
                                  reciprocal_condition=RCOND_THRESHOLD, fd_step=FD_STEP)

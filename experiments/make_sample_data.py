@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from experiments._common import refuse_existing, run_cli
+from experiments._common import quick_compilation, refuse_existing, run_cli
 
 jax.config.update("jax_enable_x64", True)
 
@@ -55,11 +55,15 @@ def make_run(duration: float, seed: int = 2026) -> bgjax.RideRun:
 
 def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
          force: bool = False) -> Path:
-    """Write the dataset (CSV + JSON sidecar) and `truth.json`; returns the data folder."""
+    """Write the dataset (CSV + JSON sidecar) and `truth.json`; returns the data folder.
+
+    `quick`: a 2 s record instead of 12 s, simulated with most XLA optimisations off
+    (`experiments._common.quick_compilation`)."""
     out = Path(out_dir) if out_dir is not None else PACKAGE_DATA
     data_dir = out / "sample_ride"
     data_dir.mkdir(parents=True, exist_ok=True)
-    run = make_run(2.0 if quick else 12.0)
+    with quick_compilation(quick):
+        run = make_run(2.0 if quick else 12.0)
     sensors = {c: {"kind": "accelerometer" if "acceleration" in c else "displacement",
                    "noise_rms": NOISE[c]} for c in CHANNELS}
     bgjax.save_ride_data(data_dir / f"{run.name}.csv", run, overwrite=force, sensors=sensors,

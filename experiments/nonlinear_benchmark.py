@@ -30,6 +30,13 @@ in units of bgjax's standard errors is reported beside it.
 
 Numbers are as measured on the machine that runs the script; targets that fail, fail.
 
+`--quick` proves the script runs, it does not measure: (a) on a 0.6 s record at one
+tolerance, without the batched run; (b) the scipy route alone (`bgjax.fit` and the targets
+that compare with it report SKIP: its compilation would be most of the run), on a record made
+with the numpy model (integrated by DOP853) instead of bgjax, only the two link lengths
+fitted. Everything is compiled with most XLA optimisations off
+(`experiments._common.quick_compilation`).
+
     python -m experiments.nonlinear_benchmark [--quick] [--out DIR] [--force]
 """
 
@@ -47,6 +54,7 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    quick_compilation,
     refuse_existing,
     run_cli,
     write_outputs,
@@ -273,16 +281,19 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
         first = time.perf_counter() - t
         repeats = 3 if quick else 20
         bgjax_s = _median_time(lambda: jax.block_until_ready(run(truth, road)), repeats)
-        # A batch of parameter sets (spring stiffness spread ±20 %) through jax.vmap.
-        n_batch = 4 if quick else 64
-        k = PARAMETERS["k_1"] * np.linspace(0.8, 1.2, n_batch)
-        batched = eqx.filter_jit(jax.vmap(
-            lambda kk: run(eqx.tree_at(lambda m: m.k_1, truth, kk), road)))
-        t = time.perf_counter()
-        jax.block_until_ready(batched(jnp.asarray(k)))
-        batch_first = time.perf_counter() - t
-        batch_s = _median_time(lambda: jax.block_until_ready(batched(jnp.asarray(k))),
-                               2 if quick else 5) / n_batch  # fmt: skip
+        # A batch of parameter sets (spring stiffness spread ±20 %) through jax.vmap. A quick
+        # run leaves it out: it would be a second compilation of the same simulation.
+        n_batch = batch_first = batch_s = None
+        if not quick:
+            n_batch = 64
+            k = PARAMETERS["k_1"] * np.linspace(0.8, 1.2, n_batch)
+            batched = eqx.filter_jit(jax.vmap(
+                lambda kk: run(eqx.tree_at(lambda m: m.k_1, truth, kk), road)))
+            t = time.perf_counter()
+            jax.block_until_ready(batched(jnp.asarray(k)))
+            batch_first = time.perf_counter() - t
+            batch_s = _median_time(lambda: jax.block_until_ready(batched(jnp.asarray(k))),
+                                   5) / n_batch  # fmt: skip
         progress(f"solve_ivp RK45 at rtol {rtol:g}")
         t = time.perf_counter()
         ivp = solve_ivp_run(car, ts, elevation, rate, rtol, atol)
@@ -297,18 +308,31 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
             batch_size=n_batch, bgjax_batched_s_per_run=batch_s,
             bgjax_batched_first_call_s=batch_first,
             scipy_s=scipy_s, scipy_error=relative_error(ivp, reference),
-            speedup=scipy_s / bgjax_s, speedup_batched=scipy_s / batch_s,
+            speedup=scipy_s / bgjax_s,
+            speedup_batched=None if batch_s is None else scipy_s / batch_s,
         ))  # fmt: skip
     return dict(samples=int(ts.shape[0]), duration_s=float(ts[-1] - ts[0]), runs=rows)
 
 
 
-def _measured_run(truth, road):
+def _measured_run(truth, road, quick: bool = False):
+    """The synthetic record: the truth's channels over the road plus sensor noise.
+
+    A full run simulates them with bgjax; a quick run takes them from the numpy model
+    integrated by `piecewise_reference` (the same equations, to ~1e-7, far below the noise),
+    which spares a compilation of its own."""
     import jax.numpy as jnp
 
     import bgjax
 
-    clean = np.asarray(bgjax.simulate(truth, road, outputs=CHANNELS).outputs)
+    if quick:
+        ts = np.asarray(road.ts)
+        elevation, rate = np.asarray(road.elevation), np.asarray(road.elevation_rate)
+        car = NumpyNonlinearHalfCar(_geometry(**AXLE_AND_ANCHORS), PARAMETERS)
+        states = piecewise_reference(car, ts, elevation, rate)
+        clean = car.outputs(states, elevation, rate, CHANNELS)
+    else:
+        clean = np.asarray(bgjax.simulate(truth, road, outputs=CHANNELS).outputs)
     rng = np.random.default_rng(0)
     measured = clean + NOISE * clean.std(axis=0) * rng.normal(size=clean.shape)
     units = tuple("m" if c.startswith("suspension") else "m/s^2" for c in CHANNELS)
@@ -382,7 +406,7 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
     import bgjax
 
     truth, road = _problem(quick)
-    run = _measured_run(truth, road)
+    run = _measured_run(truth, road, quick)
     free_mask = _QUICK_FREE if quick else np.ones(6, bool)
     want = _TRUTH[free_mask]
     start_all = np.array([START["r1"], START["r4"], *START["L"], *START["E"]])
@@ -398,56 +422,70 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
     free = FREE if not quick else {k: FREE[k] for k in ("geometry.r1", "geometry.r4")}
     rtol, atol = 1e-6, 1e-8  # the simulations' tolerance, both routes
 
-    progress("bgjax.fit")
-    steps = []
-    t = time.perf_counter()
-    res = bgjax.fit(start, run, free=free, rtol=1e-6, atol=1e-8,
-                    simulate_options=dict(rtol=rtol, atol=atol),
-                    progress=lambda n, loss: steps.append(time.perf_counter()))  # fmt: skip
-    bgjax_total = time.perf_counter() - t
-    # Iterations alone: from the end of the first (compiling) iteration to the last, scaled
-    # to all iterations; the total includes every compilation.
-    per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
-    bgjax_iterations = per_step * len(steps)
+    if quick:
+        # The fit's compilation (forward-mode Jacobians through the adaptive solve) would be
+        # most of a quick run's time: a quick run checks the scipy route and the reference
+        # evaluator on the same problem and leaves the fit (and the comparison) to a full run.
+        progress("bgjax.fit: not run (quick)")
+        res = None
+        labels = list(free)
+    else:
+        progress("bgjax.fit")
+        steps = []
+        t = time.perf_counter()
+        res = bgjax.fit(start, run, free=free, rtol=1e-6, atol=1e-8,
+                        simulate_options=dict(rtol=rtol, atol=atol),
+                        progress=lambda n, loss: steps.append(time.perf_counter()))  # fmt: skip
+        bgjax_total = time.perf_counter() - t
+        # Iterations alone: from the end of the first (compiling) iteration to the last,
+        # scaled to all iterations; the total includes every compilation.
+        per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
+        bgjax_iterations = per_step * len(steps)
+        labels = list(res.labels)
 
     progress("scipy least_squares over solve_ivp")
     t = time.perf_counter()
     scipy_p, nfev, njev, scipy_ok = _scipy_fit(run, p0, lo, hi, rtol, atol, free_mask)
     scipy_total = time.perf_counter() - t
 
-    std = res.std
-    err_bgjax = float(np.max(np.abs(res.estimate - want) / std))
-    err_scipy = float(np.max(np.abs(scipy_p - want) / std))
     # The fairer judge of "equal or better accuracy": both estimates scored by one independent
     # evaluator, the least-squares cost of the numpy model integrated tightly (DOP853, rtol
     # 1e-12). Along a weakly identified direction (here L_z) two converged fits may sit a
     # standard error apart with the same cost; the cost tells which fits the data better.
-    cost_bgjax = _reference_cost(run, res.estimate, free_mask)
     cost_scipy = _reference_cost(run, scipy_p, free_mask)
+    scipy_result = {"estimate": scipy_p.tolist(), "max_error_in_std": None,
+                    "max_relative_error": float(np.max(np.abs(scipy_p / want - 1))),
+                    "reference_cost": cost_scipy,
+                    "seconds": scipy_total, "function_evaluations": nfev,
+                    "jacobian_evaluations": njev, "success": scipy_ok}  # fmt: skip
+    if res is None:
+        bgjax_result = {"status": "skipped", "reason": "quick run: the fit is left to a full run"}
+        speedups = (None, None)
+    else:
+        std = res.std
+        scipy_result["max_error_in_std"] = float(np.max(np.abs(scipy_p - want) / std))
+        bgjax_result = {"estimate": res.estimate.tolist(), "std": std.tolist(),
+                        "max_error_in_std": float(np.max(np.abs(res.estimate - want) / std)),
+                        "max_relative_error": float(np.max(np.abs(res.estimate / want - 1))),
+                        "reference_cost": _reference_cost(run, res.estimate, free_mask),
+                        "seconds_including_compile": bgjax_total,
+                        "seconds_iterations_only": bgjax_iterations,
+                        "iterations": res.n_steps, "converged": res.converged}  # fmt: skip
+        speedups = (scipy_total / bgjax_iterations, scipy_total / bgjax_total)
     return {
         "samples": int(run.measured.shape[0]),
         "duration_s": float(run.ts[-1] - run.ts[0]),
         "channels": list(CHANNELS),
         "noise_fraction_of_std": NOISE,
-        "parameters": list(res.labels),
+        "parameters": labels,
         "truth": want.tolist(),
         "start": p0.tolist(),
         "simulation_rtol": rtol,
-        "bgjax": {"estimate": res.estimate.tolist(), "std": std.tolist(),
-                  "max_error_in_std": err_bgjax,
-                  "max_relative_error": float(np.max(np.abs(res.estimate / want - 1))),
-                  "reference_cost": cost_bgjax,
-                  "seconds_including_compile": bgjax_total,
-                  "seconds_iterations_only": bgjax_iterations,
-                  "iterations": res.n_steps, "converged": res.converged},
-        "scipy": {"estimate": scipy_p.tolist(), "max_error_in_std": err_scipy,
-                  "max_relative_error": float(np.max(np.abs(scipy_p / want - 1))),
-                  "reference_cost": cost_scipy,
-                  "seconds": scipy_total, "function_evaluations": nfev,
-                  "jacobian_evaluations": njev, "success": scipy_ok},
-        "speedup_excluding_compile": scipy_total / bgjax_iterations,
-        "speedup_including_compile": scipy_total / bgjax_total,
-    }  # fmt: skip
+        "bgjax": bgjax_result,
+        "scipy": scipy_result,
+        "speedup_excluding_compile": speedups[0],
+        "speedup_including_compile": speedups[1],
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -470,10 +508,13 @@ def _targets(sim: dict, ident: dict) -> list[dict]:
              measured=ident["speedup_including_compile"]),
         dict(key="fit_accuracy", target="fit cost (tight reference integration) <= scipy's "
              "+ 0.1 %", threshold=ident["scipy"]["reference_cost"] * 1.001,
-             measured=ident["bgjax"]["reference_cost"], kind="max"),
+             measured=ident["bgjax"].get("reference_cost"), kind="max"),
     ]  # fmt: skip
     for r in rows:
         kind = r.pop("kind", "min")
+        if r["measured"] is None:  # the fit, left out of a quick run
+            r["status"] = "SKIP"
+            continue
         ok = r["measured"] <= r["threshold"] if kind == "max" else r["measured"] >= r["threshold"]
         r["status"] = "PASS" if ok else "FAIL"
     return rows
@@ -494,10 +535,15 @@ def _table(results: dict) -> str:
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in sim["runs"]:
+        if r["batch_size"] is None:
+            batched, speedup_batched = "not run (quick)", "—"
+        else:
+            batched = f"{1e3 * r['bgjax_batched_s_per_run']:.2f} (batch {r['batch_size']})"
+            speedup_batched = f"{r['speedup_batched']:.1f}"
         lines.append(
-            f"| {r['rtol']:g} | {1e3 * r['bgjax_s']:.2f} | {1e3 * r['bgjax_batched_s_per_run']:.2f}"
-            f" (batch {r['batch_size']}) | {1e3 * r['scipy_s']:.1f} | {r['speedup']:.1f} "
-            f"| {r['speedup_batched']:.1f} | {r['bgjax_compile_s']:.1f} "
+            f"| {r['rtol']:g} | {1e3 * r['bgjax_s']:.2f} | {batched} "
+            f"| {1e3 * r['scipy_s']:.1f} | {r['speedup']:.1f} "
+            f"| {speedup_batched} | {r['bgjax_compile_s']:.1f} "
             f"| {r['bgjax_error']:.1e} | {r['scipy_error']:.1e} |"
         )
     b, s = ident["bgjax"], ident["scipy"]
@@ -510,21 +556,28 @@ def _table(results: dict) -> str:
         "| route | seconds | iterations / evaluations | cost (reference) | max error [std] "
         "| max relative error |",
         "|---|---:|---:|---:|---:|---:|",
-        f"| bgjax.fit incl. compile | {b['seconds_including_compile']:.2f} | {b['iterations']} "
-        f"| {b['reference_cost']:.6g} | {b['max_error_in_std']:.2f} "
-        f"| {b['max_relative_error']:.2e} |",
-        f"| bgjax.fit iterations | {b['seconds_iterations_only']:.2f} | | | | |",
+    ]
+    if b.get("status") == "skipped":
+        lines.append("| bgjax.fit | not run (quick) | | | | |")
+    else:
+        lines += [
+            f"| bgjax.fit incl. compile | {b['seconds_including_compile']:.2f} "
+            f"| {b['iterations']} | {b['reference_cost']:.6g} | {b['max_error_in_std']:.2f} "
+            f"| {b['max_relative_error']:.2e} |",
+            f"| bgjax.fit iterations | {b['seconds_iterations_only']:.2f} | | | | |",
+        ]
+    in_std = "—" if s["max_error_in_std"] is None else f"{s['max_error_in_std']:.2f}"
+    lines += [
         f"| scipy least_squares over solve_ivp | {s['seconds']:.2f} | "
         f"{s['function_evaluations']} f + {s['jacobian_evaluations']} FD Jacobians "
-        f"| {s['reference_cost']:.6g} | {s['max_error_in_std']:.2f} "
-        f"| {s['max_relative_error']:.2e} |",
+        f"| {s['reference_cost']:.6g} | {in_std} | {s['max_relative_error']:.2e} |",
         "",
         "| target | measured | threshold | status |",
         "|---|---:|---:|---|",
     ]
     for t in results["targets"]:
-        lines.append(f"| {t['target']} | {t['measured']:.3g} | {t['threshold']:.3g} "
-                     f"| {t['status']} |")
+        measured = "—" if t["measured"] is None else f"{t['measured']:.3g}"
+        lines.append(f"| {t['target']} | {measured} | {t['threshold']:.3g} | {t['status']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -532,10 +585,11 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run both benchmarks and write `nonlinear_benchmark.json` and `.md`.
 
-    **Arguments:** `quick` (a 0.6 s record instead of 1.2 s, one tolerance, small batches,
-    only the two link lengths fitted),
-    `out_dir` (default a new folder under `out/nonlinear_benchmark/`), `force` (replace
-    existing result files).
+    **Arguments:** `quick` (a 0.6 s record instead of 1.2 s, one tolerance, no batched run;
+    the identification by the scipy route alone, `bgjax.fit` not run, on a record made with
+    the numpy model, only the two link lengths free; compiled with most XLA optimisations
+    off: it proves the script runs, it does not measure), `out_dir` (default a new folder
+    under `out/nonlinear_benchmark/`), `force` (replace existing result files).
 
     **Returns:** the results dict, with `"files"` naming the files written.
     """
@@ -550,8 +604,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         print(f"[{NAME}] {s}", flush=True)
 
     results = {"quick": quick}
-    results["simulation"] = simulation_benchmark(quick, progress)
-    results["identification"] = identification_benchmark(quick, progress)
+    with quick_compilation(quick):
+        results["simulation"] = simulation_benchmark(quick, progress)
+        results["identification"] = identification_benchmark(quick, progress)
     results["targets"] = _targets(results["simulation"], results["identification"])
     check_finite(results, label=f"{NAME} result ")
     table = _table(results)
@@ -563,4 +618,5 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main, NAME, __doc__, quick_help="a 0.6 s record, one tolerance"))
+    sys.exit(run_cli(main, NAME, __doc__, quick_help="a 0.6 s record, one tolerance, no batch; "
+                     "scipy's fit of two parameters only, no bgjax.fit"))

@@ -2,9 +2,10 @@
 
 Discovery: each module `experiments/<name>.py` (not starting with `_`) that defines `main` is
 run once as `main(quick=True, out_dir=<tmp>/<name>)`; it must write at least one file there, and
-every JSON file it writes must parse and hold only finite numbers. The benchmark's results are
-then checked in detail: its keys, and the correctness numbers it measures against the exact
-solution (which do not depend on how busy the machine is, unlike its timings).
+every JSON file it writes must parse and hold only finite numbers. The benchmarks' results are
+then checked in detail: their keys, what a quick run leaves out (reported as SKIP), and the
+correctness numbers they measure against exact or tight reference solutions (which do not
+depend on how busy the machine is, unlike their timings).
 """
 
 import importlib
@@ -109,16 +110,27 @@ def test_benchmark_results(run_script):
     assert data["methods"]["bgjax_diffrax_tsit5"]["relative_error"] < 1e-3
     assert data["methods"]["scipy_solve_ivp_rk45"]["relative_error"] < 1e-2
     g = data["gradient"]
-    assert g["all_finite"] and g["forward_s"] > 0 and g["gradient_s"] > 0
-    assert g["ratio"] == pytest.approx(g["gradient_s"] / g["forward_s"])
+    assert g["all_finite"] and g["gradient_s"] > 0 and g["gradient_first_call_s"] > 0
+    assert g["n_parameters"] > 0
+    # The reverse-mode gradient agrees with a central difference of the scalar.
     assert g["finite_difference_check_k_s"] < 1e-5
     statuses = {t["key"]: t["status"] for t in data["targets"]}
     assert len(statuses) == 7 and set(statuses.values()) <= {"PASS", "FAIL", "SKIP"}
+    # A quick run does not compile the forward scalar on its own (its finite differences come
+    # from the one-profile simulation): no forward time, no ratio, and the target SKIPs.
+    assert data["config"]["time_forward"] is False
+    assert g["forward_s"] is None and g["ratio"] is None
+    assert statuses["gradient_forward_ratio"] == "SKIP"
     # A quick run leaves the nonlinear half car to experiments/nonlinear_benchmark.py.
     assert statuses["nonlinear_half_car_speedup_vs_solve_ivp"] == "SKIP"
+    assert data["nonlinear_half_car"]["status"] == "skipped"
+    # Everything else is measured in a quick run too.
+    assert [k for k, v in statuses.items() if v == "SKIP"] == [
+        "gradient_forward_ratio", "nonlinear_half_car_speedup_vs_solve_ivp"]
     upper_bounds = {"batched_ms_per_profile", "bgjax_relative_error", "gradient_forward_ratio",
                     "single_first_call_s"}  # fmt: skip
     for t in data["targets"]:
+        assert (t["status"] == "SKIP") == (t["measured"] is None), t
         if t["status"] != "SKIP":
             if t["key"] in upper_bounds:
                 passed = t["measured"] <= t["threshold"]
@@ -131,6 +143,39 @@ def test_benchmark_results(run_script):
     for m in data["methods"].values():
         assert m["label"] in table
     assert returned["files"] == [str(out / "benchmark.json"), str(out / "benchmark.md")]
+
+
+def test_nonlinear_benchmark_results(run_script):
+    out, returned = run_script("nonlinear_benchmark")
+    data = json.loads((out / "nonlinear_benchmark.json").read_text())
+    assert data["quick"] is True
+    (run,) = data["simulation"]["runs"]  # one tolerance in a quick run
+    assert run["rtol"] == 1e-6 and run["bgjax_s"] > 0 and run["scipy_s"] > 0
+    # Both routes against the tight DOP853 reference of the numpy model.
+    assert run["bgjax_error"] < 1e-4 and run["scipy_error"] < 1e-2
+    # A quick run leaves the batched simulation out.
+    assert run["batch_size"] is None and run["bgjax_batched_s_per_run"] is None
+    ident = data["identification"]
+    assert ident["parameters"] == ["geometry.r1", "geometry.r4"]
+    # A quick run fits with the scipy route alone: it recovers the link lengths from the
+    # noisy record, and the independent evaluator scores its estimate.
+    assert ident["bgjax"]["status"] == "skipped"
+    assert ident["scipy"]["success"] and ident["scipy"]["max_relative_error"] < 1e-2
+    assert 0 < ident["scipy"]["reference_cost"] < 1e-2
+    statuses = {t["key"]: t["status"] for t in data["targets"]}
+    assert statuses == {"simulation_speedup": statuses["simulation_speedup"],
+                        "simulation_accuracy": statuses["simulation_accuracy"],
+                        "fit_speedup_excluding_compile": "SKIP",
+                        "fit_speedup_including_compile": "SKIP", "fit_accuracy": "SKIP"}
+    assert statuses["simulation_speedup"] in ("PASS", "FAIL")
+    # bgjax at rtol 1e-6 is closer to the DOP853 reference than RK45 at the same tolerance.
+    assert statuses["simulation_accuracy"] == "PASS"
+    table = (out / "nonlinear_benchmark.md").read_text()
+    assert "not run (quick)" in table
+    for t in data["targets"]:
+        assert t["target"] in table
+    assert returned["files"] == [str(out / "nonlinear_benchmark.json"),
+                                 str(out / "nonlinear_benchmark.md")]  # fmt: skip
 
 
 def test_benchmark_refuses_to_overwrite(run_script):
