@@ -125,6 +125,18 @@ def test_pareto_front_trades_comfort_for_road_holding(car, roads):
         np.testing.assert_allclose([float(v.k_s), float(v.b_s)], p)
 
 
+def test_a_bounded_parameter_starts_at_the_vehicles_value(car, roads):
+    # The bounds' midpoint (35 kN/m) is not the car's spring (20 kN/m): the optimiser and the
+    # reported start must both be the car as given.
+    result = design(car, roads, SPEEDS, free={"k_s": (10e3, 60e3)}, steps=1)
+    np.testing.assert_allclose(result.start, [20e3])
+    _, comfort = _reference_metrics(jax.tree.map(lambda x: jnp.asarray(x)[None], car), roads)
+    np.testing.assert_allclose(result.start_comfort, comfort[0], rtol=1e-9)
+    np.testing.assert_allclose(result.history["comfort"][0], comfort[0], rtol=1e-9)
+    with pytest.raises(ValueError, match=r"start value of 'k_s' \(20000.0\) is outside"):
+        design(car, roads, SPEEDS, free={"k_s": (30e3, 60e3)}, steps=1)
+
+
 def test_assembly_guard_stops_at_the_boundary():
     # Comfort alone wants the spring axis flat (zero wheel rate): the unconstrained optimum lies
     # outside |sin(alpha)| >= tolerance. A large tolerance keeps the run short.

@@ -320,6 +320,9 @@ class DesignProblem:
                             f"{type(vehicle).__name__}")
         self.vehicle = vehicle
         self.space = ParameterSpace(vehicle, free)
+        # θ of the vehicle's own values: the optimiser starts there (θ = 0 is the reference
+        # value only for unbounded parameters; for bounded ones it is mid-range).
+        self.theta_start = np.asarray(self.space.to_theta(self.space.initial_physical()))
         self.roads = _stack_roads(roads)
         n_roads = self.roads.elevation.shape[0]
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
@@ -704,7 +707,7 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
                                               max_traces=1)
     run_step = eqx.filter_jit(traced_step)
 
-    theta0 = jnp.zeros((n, n_free))
+    theta0 = jnp.broadcast_to(jnp.asarray(problem.theta_start), (n, n_free))
     carry = (theta0, jax.vmap(optimiser.init)(theta0), jnp.zeros((n, problem.n_constraints)),
              jnp.full((n,), penalty, dtype=float), jnp.zeros((n,), jnp.int32),
              jnp.full((n,), jnp.inf, dtype=float))
