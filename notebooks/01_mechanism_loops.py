@@ -34,6 +34,7 @@
 # metres, angles in radians (degrees in the plots).
 
 # %%
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
@@ -69,13 +70,21 @@ for name, (n_bodies, joints) in mechanisms.items():
 #
 # `G = E + r4·u(β5)` is the wheel point on the arm, `D = E + r1·u(β5)` the damper's lower
 # mount, and the damper column runs from L to D with length `β1 + r2`. Given the chassis
-# points and the wheel height `G_z`, `solve_position` returns the pose.
+# points and the wheel height `G_z`, `solve_position` returns the pose. (Eager JAX dispatches
+# operation by operation; `jax.jit` compiles each computation once, which is faster here.)
 
 # %%
 axle = bgjax.SwingAxle(r1=0.25, r2=0.20, r4=0.40)
 L = jnp.array([0.25, 0.45])  # damper top (y, z) [m]
 E = jnp.array([0.0, 0.0])  # arm pivot (y, z) [m]
-pose = axle.solve_position(L=L, E=E, G_z=0.02)
+
+
+@jax.jit
+def solve_swing_axle(L, E, G_z):
+    return axle.solve_position(L, E, G_z)
+
+
+pose = solve_swing_axle(L, E, 0.02)
 print(f"arm angle     beta5 = {np.degrees(pose.beta5):7.3f} deg")
 print(f"damper angle  beta6 = {np.degrees(pose.beta6):7.3f} deg")
 print(f"extension     beta1 = {1e3 * pose.beta1:7.2f} mm (column length beta1 + r2)")
@@ -108,7 +117,7 @@ fig, ax = plt.subplots(figsize=(7, 5.5))
 for G_z, colour, label in [(-0.10, "tab:blue", "rebound, G_z = -100 mm"),
                            (0.02, "black", "design, G_z = +20 mm"),
                            (0.12, "tab:red", "bump, G_z = +120 mm")]:  # fmt: skip
-    draw_swing_axle(ax, axle.solve_position(L, E, G_z), colour, label)
+    draw_swing_axle(ax, solve_swing_axle(L, E, G_z), colour, label)
 for name, point, offset in [("E (pivot)", E, (-10, 8)), ("L (damper top)", L, (6, 2))]:
     ax.annotate(name, np.asarray(point), textcoords="offset points", xytext=offset)
 ax.set(xlabel="y, lateral outboard [m]", ylabel="z, up [m]", aspect="equal",
@@ -164,7 +173,15 @@ loops = bgjax.LoopElimination(
     intermediate=("v_Dy", "v_Dz"),
     outputs=("w_s", "w_h", "beta1_dot", "v_Gy"),
 )
-solution = loops((axle, pose))
+
+
+@eqx.filter_jit
+def eliminate(pose):
+    """The loop elimination and, for the figure below, the stacked body matrices Φ_m."""
+    return loops(pose), loops.body_matrix(pose)
+
+
+solution, body_matrices = eliminate((axle, pose))
 print("A_m, rows [w_s, w_h, beta1_dot, v_Gy] over [v_Ly, v_Lz, v_Ey, v_Ez, v_Gz]:")
 print(solution.kinematic_matrix)
 print(f"reciprocal condition of I - Y_D: {solution.reciprocal_condition:.3f}")
@@ -173,11 +190,20 @@ powers = [np.abs(np.linalg.matrix_power(np.asarray(solution.y_dependent), k)).ma
           for k in range(1, 4)]  # fmt: skip
 print("max |Y_D^k| for k = 1, 2, 3:", np.array(powers))
 
-arm = bgjax.rigid_body_constraint(axle.r4 * jnp.stack([jnp.cos(pose.beta5), jnp.sin(pose.beta5)]),
-                                  ("v_Gy", "w_h"), points=("E", "G"), planar=True,
-                                  angular_velocity="w_h")  # fmt: skip
-print(f"lower arm: det M0 = {arm.determinant():.4f} m  (r4 cos beta5 = "
-      f"{axle.r4 * jnp.cos(pose.beta5):.4f} m; zero with the arm vertical)")
+
+
+@jax.jit
+def lower_arm_determinant(pose):
+    axle, state = pose
+    arm = bgjax.rigid_body_constraint(axle.r4 * jnp.stack([jnp.cos(state.beta5),
+                                                           jnp.sin(state.beta5)]),
+                                      ("v_Gy", "w_h"), points=("E", "G"), planar=True,
+                                      angular_velocity="w_h")  # fmt: skip
+    return arm.determinant()
+
+
+print(f"lower arm: det M0 = {lower_arm_determinant((axle, pose)):.4f} m  (r4 cos beta5 = "
+      f"{float(axle.r4) * np.cos(pose.beta5):.4f} m; zero with the arm vertical)")
 
 # %% [markdown]
 # **Physics check.** `A_m` must be the Jacobian of the position kinematics
@@ -187,15 +213,22 @@ print(f"lower arm: det M0 = {arm.determinant():.4f} m  (r4 cos beta5 = "
 
 # %%
 x = jnp.concatenate([L, E, jnp.array([0.02])])
-jacobian = jax.jacfwd(lambda x: axle.position_outputs(x[0:2], x[2:4], x[4]))(x)
-library = axle.kinematic_matrix(pose)
+
+
+@jax.jit
+def jacobian_and_library(x, pose):
+    jacobian = jax.jacfwd(lambda x: axle.position_outputs(x[0:2], x[2:4], x[4]))(x)
+    return jacobian, axle.kinematic_matrix(pose)
+
+
+jacobian, library = jacobian_and_library(x, pose)
 print(f"max |A_m (this notebook) - jacfwd|          = "
       f"{jnp.max(jnp.abs(solution.kinematic_matrix - jacobian)):.2e}")
 print(f"max |A_m (this notebook) - kinematic_matrix| = "
       f"{jnp.max(jnp.abs(solution.kinematic_matrix - library)):.2e}")
 
 fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), gridspec_kw={"width_ratios": [5, 7, 5]})
-panels = [(loops.body_matrix((axle, pose)), "Φ_m: body matrices, block diagonal",
+panels = [(body_matrices, "Φ_m: body matrices, block diagonal",
            [f"{n}" for b in loops.bodies for n in b.inputs],
            [f"{n}" for b in loops.bodies for n in b.outputs]),
           (jnp.concatenate([solution.y_independent, solution.y_dependent], axis=1),
@@ -222,17 +255,18 @@ plt.show()
 # `∂β1/∂G_z` (extension per wheel travel), the **camber rate** (the wheel turns with the arm
 # of a swing axle and with the kingpin of a double wishbone) and the **track change**
 # `∂G_y/∂G_z`. The double wishbone below shares the swing axle's lower arm and damper and
-# adds an upper arm J → B and a kingpin G → B carrying the wheel point R.
+# adds an upper arm J → B and a kingpin G → B carrying the wheel point R. One compiled,
+# vmapped function evaluates both at every wheel height; the double wishbone is one of its
+# arguments, so another double wishbone of the same form reuses the compilation.
 
 # %%
-travel = jnp.linspace(-0.10, 0.12, 45)  # wheel height above the pivot [m]
+design = 24  # travel[24] is the design height, +20 mm
+travel = jnp.asarray(0.02 + 0.005 * np.arange(-design, 21))  # wheel height above pivot [m]
 dw = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.304, rho4=-1.736)
 J = jnp.array([0.05, 0.3])  # upper-arm pivot (y, z) [m]
 
 
-@jax.jit
-@jax.vmap
-def through_travel(height):
+def at_height(dw, height):
     """Both mechanisms at one wheel height: poses, A_m, and jacfwd of the position kinematics.
     The double wishbone's A_m rows [w_h, w_s, w_b, w_k, beta1_dot, v_Ry] are the rates of its
     position outputs [beta5, beta6, beta7, beta8, beta1, R_y], in the same order."""
@@ -246,22 +280,25 @@ def through_travel(height):
             dw_state, dw.kinematic_matrix(dw_state), dw_jac)
 
 
-sa_states, sa_matrices, sa_jac, dw_states, dw_matrices, dw_jac = through_travel(travel)
+through_travel = jax.jit(jax.vmap(at_height, in_axes=(None, 0)))
+# jax.device_get: the results as NumPy arrays, for the checks and plots below
+results = jax.device_get(through_travel(dw, travel))
+sa_states, sa_matrices, sa_jac, dw_states, dw_matrices, dw_jac = results
 print(f"swing axle:      max |A_m - jacfwd| over {travel.size} poses = "
-      f"{jnp.max(jnp.abs(sa_matrices - sa_jac)):.2e}")
+      f"{np.max(np.abs(sa_matrices - sa_jac)):.2e}")
 print(f"double wishbone: max |A_m - jacfwd| over {travel.size} poses = "
-      f"{jnp.max(jnp.abs(dw_matrices - dw_jac)):.2e}")
+      f"{np.max(np.abs(dw_matrices - dw_jac)):.2e}")
 
 # %%
 mm = 1e3 * np.asarray(travel)
-sa_camber = np.degrees(np.asarray(sa_states.beta5 - pose.beta5))
-dw_design = dw.solve_position(J, L, E, 0.02)
-dw_camber = np.degrees(np.asarray(dw_states.beta8 - dw_design.beta8))
+sa_camber = np.degrees(sa_states.beta5 - float(pose.beta5))
+dw_design = jax.tree.map(lambda v: v[design], dw_states)  # the pose at +20 mm
+dw_camber = np.degrees(dw_states.beta8 - dw_design.beta8)
 # motion ratio from A_m, and independently from finite differences of the extension beta1
-sa_ratio = np.asarray(sa_matrices[:, 2, 4])
-dw_ratio = np.asarray(dw_matrices[:, 4, 6])
-sa_ratio_fd = np.gradient(np.asarray(sa_states.beta1), np.asarray(travel))
-dw_ratio_fd = np.gradient(np.asarray(dw_states.beta1), np.asarray(travel))
+sa_ratio = sa_matrices[:, 2, 4]
+dw_ratio = dw_matrices[:, 4, 6]
+sa_ratio_fd = np.gradient(sa_states.beta1, np.asarray(travel))
+dw_ratio_fd = np.gradient(dw_states.beta1, np.asarray(travel))
 
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
 ax = axes[0]
@@ -280,9 +317,9 @@ ax.set(xlabel="wheel travel, bump + [mm]", ylabel="wheel inclination change [deg
        title="Camber change from the design pose")
 ax.legend(fontsize=7)
 ax = axes[2]
-ax.plot(mm, 1e3 * np.asarray(sa_states.G_y - pose.G_y), color="tab:blue",
+ax.plot(mm, 1e3 * (sa_states.G_y - float(pose.G_y)), color="tab:blue",
         label="swing axle, G_y")
-ax.plot(mm, 1e3 * np.asarray(dw_states.R_y - dw_design.R_y), color="tab:orange",
+ax.plot(mm, 1e3 * (dw_states.R_y - dw_design.R_y), color="tab:orange",
         label="double wishbone, R_y")
 ax.set(xlabel="wheel travel, bump + [mm]", ylabel="lateral wheel-point shift [mm]",
        title="Track change (half track)")
@@ -297,14 +334,16 @@ plt.show()
 # The double wishbone trades the swing axle's large camber change for a small one, which is
 # why it is the usual front suspension. Removing the upper arm and the kingpin reduces its
 # `A_m` to the swing axle's (seed 4.45–4.46); with the wheel point on the lower ball joint
-# (`r7 = 0`) the two agree exactly.
+# (`r7 = 0`) the two agree exactly, at every pose of the travel.
 
 # %%
 dw_on_ball_joint = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.0, r8=0.304,
                                         rho4=-1.736)
-state = dw_on_ball_joint.solve_position(J, L, E, 0.02)
-reduced = bgjax.reduce_to_swing_axle(dw_on_ball_joint.kinematic_matrix(state))
-print(f"max |reduced double wishbone - swing axle| = {jnp.max(jnp.abs(reduced - library)):.2e}")
+ball_matrices = through_travel(dw_on_ball_joint, travel)[4]  # the same compiled function
+reduced = np.asarray(jax.jit(jax.vmap(bgjax.reduce_to_swing_axle))(ball_matrices))
+print(f"max |reduced double wishbone - swing axle| over {travel.size} poses = "
+      f"{np.max(np.abs(reduced - sa_matrices)):.2e}")
+print(f"at the design pose: {np.max(np.abs(reduced[design] - np.asarray(library))):.2e}")
 
 # %% [markdown]
 # ## The mechanism as a junction structure
@@ -315,8 +354,8 @@ print(f"max |reduced double wishbone - swing axle| = {jnp.max(jnp.abs(reduced - 
 
 # %%
 structure = bgjax.mechanism_junction_structure(library)
-ports = jax.random.normal(jax.random.key(0), (1000, structure.shape[0]))
+ports = np.random.default_rng(0).standard_normal((1000, structure.shape[0]))
 power = bgjax.power_residual(structure, ports)
 print(f"junction structure {structure.shape}, skew defect "
-      f"{jnp.max(jnp.abs(structure + structure.T)):.1e}")
-print(f"net power over 1000 random port vectors: max |x^T S x| = {jnp.max(jnp.abs(power)):.1e}")
+      f"{np.max(np.abs(structure + structure.T)):.1e}")
+print(f"net power over 1000 random port vectors: max |x^T S x| = {np.max(np.abs(power)):.1e}")

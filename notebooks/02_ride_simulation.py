@@ -63,7 +63,7 @@ modes, (mass, damping, stiffness), (A, Bu, C, D) = linear_analysis(car)
 structure = eqx.filter_eval_shape(car.linear_model)
 coordinates, names = structure.coordinates, structure.output_names
 # kinetic-energy share of each coordinate in each (mass-normalised) mode: M_ii φ_ij²
-energy = np.asarray(jnp.diag(mass)[:, None] * modes.mode_shapes**2)
+energy = np.diag(np.asarray(mass))[:, None] * np.asarray(modes.mode_shapes) ** 2
 
 print(f"{'mode':>4} {'f_n [Hz]':>9} {'zeta [-]':>9}  dominant coordinates (energy share)")
 for j in range(len(coordinates)):
@@ -95,14 +95,14 @@ def response(f, pattern):
 
 
 responses = jax.jit(jax.vmap(response, (0, None)))
-in_phase = responses(frequency, jnp.array([1.0, 1.0, 1.0, 1.0]))
-pitching = responses(frequency, jnp.array([1.0, 1.0, -1.0, -1.0]))
-wk = jnp.abs(bgjax.weighting_response(frequency, "Wk"))
+in_phase = np.abs(responses(frequency, jnp.array([1.0, 1.0, 1.0, 1.0])))
+pitching = np.abs(responses(frequency, jnp.array([1.0, 1.0, -1.0, -1.0])))
+wk = np.abs(bgjax.weighting_response(frequency, "Wk"))
 
 fig, ax = plt.subplots(figsize=(8, 4.2))
-ax.loglog(frequency, jnp.abs(in_phase), label="all wheels in phase (heave input)")
-ax.loglog(frequency, jnp.abs(pitching), label="front and rear in anti-phase (pitch input)")
-ax.loglog(frequency, jnp.abs(in_phase) * wk, "--", color="tab:blue", alpha=0.7,
+ax.loglog(frequency, in_phase, label="all wheels in phase (heave input)")
+ax.loglog(frequency, pitching, label="front and rear in anti-phase (pitch input)")
+ax.loglog(frequency, in_phase * wk, "--", color="tab:blue", alpha=0.7,
           label="in phase, Wk-weighted")
 for f_n in modes.natural_frequencies:
     ax.axvline(f_n, color="0.8", lw=0.8, zorder=0)
@@ -156,10 +156,12 @@ def ride_ratings(car, ride):
     static = bgjax.static_tyre_loads(car)
     tyres = {c: bgjax.dynamic_tyre_load(ride[f"tyre_load_{c}"] + static[i], static[i])
              for i, c in enumerate(bgjax.CORNERS)}
-    return weighted, unweighted, static, tyres
+    # the Wk-weighted heave signal itself, for the plot below (its RMS is the weighted a_w)
+    heave_wk = bgjax.frequency_weighted_acceleration(ride["heave_acceleration"], dt, "Wk")
+    return weighted, unweighted, static, tyres, heave_wk
 
 
-weighted_rms, unweighted_rms, static, tyres = ride_ratings(car, ride)
+weighted_rms, unweighted_rms, static, tyres, heave_wk = ride_ratings(car, ride)
 for name, (weighting, unit) in channels.items():
     print(f"{name:<19} {weighting}-weighted RMS {weighted_rms[name]:.3f} {unit}, unweighted "
           f"{unweighted_rms[name]:.3f} {unit}")
@@ -171,23 +173,28 @@ for i, corner in enumerate(bgjax.CORNERS):
 
 # %%
 ts = np.asarray(ride.ts)
-weighted = jax.jit(bgjax.frequency_weighted_acceleration, static_argnums=2)(
-    ride["heave_acceleration"], dt, "Wk")
+elevation, outputs = np.asarray(inputs.elevation), np.asarray(ride.outputs)
+
+
+def channel(name):
+    return outputs[:, ride.output_names.index(name)]
+
+
 fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
 ax = axes[0]
-ax.plot(ts, 1e3 * inputs.elevation[:, 0], lw=1, label="front left")
-ax.plot(ts, 1e3 * inputs.elevation[:, 1], lw=1, label="front right")
+ax.plot(ts, 1e3 * elevation[:, 0], lw=1, label="front left")
+ax.plot(ts, 1e3 * elevation[:, 1], lw=1, label="front right")
 ax.set(ylabel="road under the wheel [mm]", title=f"Class C road at {3.6 * speed:.0f} km/h")
 ax.legend(fontsize=8, ncol=2)
 ax = axes[1]
-ax.plot(ts, ride["heave_acceleration"], lw=0.8, color="0.5", label="heave")
-ax.plot(ts, weighted, lw=1.2, color="tab:red", label=f"Wk-weighted, RMS {a_w:.2f} m/s²")
+ax.plot(ts, channel("heave_acceleration"), lw=0.8, color="0.5", label="heave")
+ax.plot(ts, heave_wk, lw=1.2, color="tab:red", label=f"Wk-weighted, RMS {a_w:.2f} m/s²")
 ax.set(ylabel="heave acc. [m/s²]")
 ax.legend(fontsize=8, ncol=2)
-axes[2].plot(ts, ride["roll_acceleration"], lw=0.8, color="tab:green")
+axes[2].plot(ts, channel("roll_acceleration"), lw=0.8, color="tab:green")
 axes[2].set(ylabel="roll acc. [rad/s²]")
-axes[3].plot(ts, 1e3 * ride["suspension_deflection_FL"], lw=0.8, label="FL")
-axes[3].plot(ts, 1e3 * ride["suspension_deflection_RL"], lw=0.8, label="RL")
+axes[3].plot(ts, 1e3 * channel("suspension_deflection_FL"), lw=0.8, label="FL")
+axes[3].plot(ts, 1e3 * channel("suspension_deflection_RL"), lw=0.8, label="RL")
 axes[3].set(ylabel="suspension\ncompression [mm]", xlabel="time [s]")
 axes[3].legend(fontsize=8, ncol=2)
 for ax in axes:

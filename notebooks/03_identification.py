@@ -119,22 +119,23 @@ print(f"\ncorrelation of the estimates: {fitted.correlation[0, 1]:+.2f}; "
 
 # %%
 simulate = eqx.filter_jit(bgjax.simulate)
-before = simulate(start, run.road, outputs=channels)
-after = simulate(fitted.model, run.road, outputs=channels)
+before = np.asarray(simulate(start, run.road, outputs=channels).outputs)
+after = np.asarray(simulate(fitted.model, run.road, outputs=channels).outputs)
+measured_outputs = np.asarray(run.measured)  # columns in the order of `channels`
 ts = np.asarray(run.ts)
 window = (ts >= 2.0) & (ts <= 4.0)
 scale = {"sprung_acceleration": (1.0, "body acceleration [m/s²]"),
          "suspension_deflection": (1e3, "suspension compression [mm]")}
 
 fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-for ax, name in zip(axes, channels):
+for i, (ax, name) in enumerate(zip(axes, channels)):
     factor, label = scale[name]
-    residual = np.asarray(after[name] - run.channel(name))
-    ax.plot(ts[window], factor * run.channel(name)[window], ".", ms=3, color="0.4",
+    residual = after[:, i] - measured_outputs[:, i]
+    ax.plot(ts[window], factor * measured_outputs[window, i], ".", ms=3, color="0.4",
             label="measured (with noise)")
-    ax.plot(ts[window], factor * before[name][window], color="tab:orange", lw=1,
+    ax.plot(ts[window], factor * before[window, i], color="tab:orange", lw=1,
             label="start model")
-    ax.plot(ts[window], factor * after[name][window], color="tab:blue", lw=1.5,
+    ax.plot(ts[window], factor * after[window, i], color="tab:blue", lw=1.5,
             label=f"fitted model (residual RMS {factor * np.sqrt(np.mean(residual**2)):.3g})")
     ax.set(ylabel=label)
     ax.grid(alpha=0.3)
@@ -148,7 +149,8 @@ plt.show()
 # ## Convergence and the loss landscape
 #
 # Left: the loss after each iteration. Right: the loss over a grid of `(k_s, b_s)`, every
-# grid point one simulation (a `vmap` over 900 parameter sets), with the start, the truth,
+# grid point one simulation (900 calls of the `simulate` compiled above: on a CPU they take
+# less time than compiling a batched, `vmap`ped simulation would), with the start, the truth,
 # the estimate and its 95 % confidence ellipse from the Gauss–Newton covariance (enlarged in
 # the inset: the data fix both parameters to a fraction of a percent).
 
@@ -156,19 +158,18 @@ plt.show()
 scales = 1.0 / (np.sqrt(np.mean(np.asarray(run.measured) ** 2, axis=0)) * np.sqrt(ts.size))
 
 
-@jax.jit
-@jax.vmap
 def loss_at(k_s, b_s):
-    car = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (k_s, b_s))
-    residual = (bgjax.simulate(car, run.road, outputs=channels).outputs - run.measured)
-    residual = residual * scales[None, :]
-    return 0.5 * jnp.sum(residual**2)
+    """½‖r‖² of the run at (k_s, b_s); arrays, not Python floats, so that every call reuses
+    the one compiled simulation."""
+    car = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (jnp.asarray(k_s), jnp.asarray(b_s)))
+    outputs = np.asarray(simulate(car, run.road, outputs=channels).outputs)
+    return 0.5 * np.sum(((outputs - measured_outputs) * scales) ** 2)
 
 
 k_grid = np.linspace(0.6, 1.6, 30) * float(truth.k_s)
 b_grid = np.linspace(0.4, 1.6, 30) * float(truth.b_s)
 K, B = np.meshgrid(k_grid, b_grid)
-landscape = np.asarray(loss_at(jnp.asarray(K.ravel()), jnp.asarray(B.ravel()))).reshape(K.shape)
+landscape = np.array([loss_at(k, b) for k, b in zip(K.ravel(), B.ravel())]).reshape(K.shape)
 
 
 def ellipse(centre, covariance, level=5.991):  # chi-square, 2 dof, 95 %
