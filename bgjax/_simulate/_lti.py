@@ -89,8 +89,10 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
     )
     inputs = jnp.concatenate([u_start, u_end], axis=-1)
 
+    step_matrix_t = step_matrix.T  # row-vector products, as in `_recursion`
+
     def step(x, u):
-        r = step_matrix @ jnp.concatenate([x, u])
+        r = jnp.concatenate([x, u]) @ step_matrix_t
         return r[:n], (x, r[n:])
 
     if checkpoint_segment is None:
