@@ -134,6 +134,45 @@ def jit_if_quick(quick: bool, fn: Callable) -> Callable:
     return jax.jit(fn)
 
 
+def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs: int, *,
+                   inner: int = 5) -> dict:  # fmt: skip
+    """The speed-up of `fast` over `slow` from interleaved timings.
+
+    Each of `pairs` rounds times `slow` once and, right beside it, `fast` `inner` times (their
+    median: one fast call is short enough for a single interruption to dominate it). The
+    speed-up is the median over rounds of `slow / fast`. Both sides of a ratio run under the
+    same load, so a machine whose load drifts during the run (other work, frequency changes)
+    moves both of them, where separate medians taken minutes apart would credit the drift to
+    one side. Both callables must already be warm (compiled) and block until done.
+
+    **Returns:** `speedup`, `ratio_min`, `ratio_max`, `fast_s` and `slow_s` (medians over
+    rounds) and `pairs`.
+    """
+    import statistics
+    import time
+
+    ratios, fast_times, slow_times = [], [], []
+    for _ in range(max(1, pairs)):
+        t = time.perf_counter()
+        slow()
+        slow_times.append(time.perf_counter() - t)
+        inner_times = []
+        for _ in range(max(1, inner)):
+            t = time.perf_counter()
+            fast()
+            inner_times.append(time.perf_counter() - t)
+        fast_times.append(statistics.median(inner_times))
+        ratios.append(slow_times[-1] / fast_times[-1])
+    return {
+        "speedup": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "fast_s": statistics.median(fast_times),
+        "slow_s": statistics.median(slow_times),
+        "pairs": len(ratios),
+    }
+
+
 def check_finite(tree, where: str = "results", label: str = "") -> None:
     """Raise `ValueError(f"{label}{where} is not finite (...)")` at a non-finite float.
 

@@ -12,7 +12,10 @@ One run times, on the machine it runs on and in float64:
   parameter of the car, against the forward evaluation of the same scalar;
 
 and reports time per profile (median of several warm repeats, `block_until_ready`), first-call
-and compile time, and each method's error against the exact solution. Results go to
+and compile time, and each method's error against the exact solution. The single-profile
+speed-up over lsim that the target judges comes from interleaved rounds (one lsim run beside
+five bgjax runs, the median of the rounds' ratios), so that a machine whose load drifts
+during the run moves both sides of each ratio alike. Results go to
 `benchmark.json` and `benchmark.md` in a new output folder, with a PASS/FAIL column for each of
 the performance targets. The numbers are reported as measured; targets that fail, fail.
 
@@ -61,6 +64,7 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    paired_speedup,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -141,8 +145,8 @@ TARGETS = (
     ("batched_ms_per_profile", "batched bgjax time per profile [ms] <= 0.15", 0.15, "max"),
     ("batched_speedup_vs_lsim", "batched bgjax speed-up over scipy.signal.lsim >= 300", 300.0,
      "min"),
-    ("single_speedup_vs_lsim", "single-profile bgjax speed-up over lsim (after compile) >= 20",
-     20.0, "min"),
+    ("single_speedup_vs_lsim", "single-profile bgjax speed-up over lsim (after compile, "
+     "interleaved timings) >= 20", 20.0, "min"),
     ("bgjax_relative_error", "bgjax error relative to the exact solution <= 1e-8", 1e-8, "max"),
     ("gradient_forward_ratio", "reverse-mode gradient time / forward time <= 3", 3.0, "max"),
     ("single_first_call_s", "bgjax first call (trace + compile + run) [s] <= 2", 2.0, "max"),
@@ -559,6 +563,13 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             m["speedup_vs_lsim"] = lsim_time / m["time_per_profile_s"]
         results["methods"] = methods
 
+        # The single-profile target from interleaved timings: each lsim run beside five bgjax
+        # runs, so that both sides of a ratio see the same load (the medians above were taken
+        # minutes apart).
+        progress("bgjax one profile and lsim, timed in turn")
+        results["single_vs_lsim_paired"] = paired_speedup(
+            lambda: _block(single(car, inputs)), lsim, pairs=config.repeats_fast)
+
         progress("gradient of the mean squared heave acceleration")
 
         def loss(vehicle, i):
@@ -607,7 +618,7 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
     measured = {
         "batched_ms_per_profile": 1e3 * methods["bgjax_batched"]["time_per_profile_s"],
         "batched_speedup_vs_lsim": methods["bgjax_batched"]["speedup_vs_lsim"],
-        "single_speedup_vs_lsim": methods["bgjax_single"]["speedup_vs_lsim"],
+        "single_speedup_vs_lsim": results["single_vs_lsim_paired"]["speedup"],
         "bgjax_relative_error": max(
             methods["bgjax_single"]["relative_error"], methods["bgjax_batched"]["relative_error"]
         ),
@@ -723,7 +734,15 @@ def markdown_table(results: dict) -> str:
             f"{_fmt(gpu['first_call_s'])} s.",
             "",
         ]
-    lines += ["| target | measured | status |", "|---|---:|---|"]
+    pair = results["single_vs_lsim_paired"]
+    lines += [
+        f"Interleaved timing, one profile: {pair['pairs']} rounds of one lsim run beside five "
+        f"bgjax runs: bgjax {_fmt(1e3 * pair['fast_s'])} ms, lsim {_fmt(1e3 * pair['slow_s'])} "
+        f"ms (medians), speed-up {_fmt(pair['speedup'])} (median of the rounds' ratios; range "
+        f"{_fmt(pair['ratio_min'])}–{_fmt(pair['ratio_max'])}).",
+        "",
+        "| target | measured | status |", "|---|---:|---|",
+    ]
     for t in results["targets"]:
         lines.append(f"| {t['target']} | {_fmt(t['measured'])} | {t['status']} |")
     return "\n".join(lines) + "\n"

@@ -9,8 +9,10 @@ complex-step differentiation, preloads from the statics), as in the model's test
 (a) **Simulation.** bgjax (`bgjax.simulate`, diffrax Tsit5, jitted) against
 `scipy.integrate.solve_ivp` (RK45, the same order and the same `rtol`/`atol`) of the numpy
 model, both fed the same input (the road elevation linear between samples, its rate constant
-per interval), from rest. Time per run after compilation (median of warm repeats,
-`block_until_ready`), bgjax's compile time, a batch of parameter sets through `jax.vmap`, and
+per interval), from rest. Time per run after compilation (`block_until_ready`), measured in
+interleaved rounds, one solve_ivp run beside five bgjax runs, so that both sides of each ratio
+see the same machine load; the speed-up is the median of the rounds' ratios, reported with
+their range. Also bgjax's compile time, a batch of parameter sets through `jax.vmap`, and
 each route's error against a tight reference: DOP853 at rtol 1e-12 integrated piece by piece
 between the kerb's corners (where the input is smooth). Target of the issue: bgjax ≥ 100×
 faster than solve_ivp at equal tolerance.
@@ -54,6 +56,7 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    paired_speedup,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -279,8 +282,6 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
         t = time.perf_counter()
         states = jax.block_until_ready(run(truth, road))
         first = time.perf_counter() - t
-        repeats = 3 if quick else 20
-        bgjax_s = _median_time(lambda: jax.block_until_ready(run(truth, road)), repeats)
         # A batch of parameter sets (spring stiffness spread ±20 %) through jax.vmap. A quick
         # run leaves it out: it would be a second compilation of the same simulation.
         n_batch = batch_first = batch_s = None
@@ -294,13 +295,16 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
             batch_first = time.perf_counter() - t
             batch_s = _median_time(lambda: jax.block_until_ready(batched(jnp.asarray(k))),
                                    5) / n_batch  # fmt: skip
-        progress(f"solve_ivp RK45 at rtol {rtol:g}")
-        t = time.perf_counter()
+        progress(f"solve_ivp RK45 at rtol {rtol:g}, timed in turn with bgjax")
         ivp = solve_ivp_run(car, ts, elevation, rate, rtol, atol)
-        scipy_s = time.perf_counter() - t
-        if not quick:
-            scipy_s = min(scipy_s, _median_time(
-                lambda: solve_ivp_run(car, ts, elevation, rate, rtol, atol), 2))
+        # Interleaved: each solve_ivp run beside five bgjax runs, the speed-up the median of
+        # the rounds' ratios (see experiments._common.paired_speedup).
+        paired = paired_speedup(
+            lambda: jax.block_until_ready(run(truth, road)),
+            lambda: solve_ivp_run(car, ts, elevation, rate, rtol, atol),
+            pairs=1 if quick else 9, inner=3 if quick else 5,
+        )  # fmt: skip
+        bgjax_s, scipy_s = paired["fast_s"], paired["slow_s"]
         rows.append(dict(
             rtol=rtol, atol=atol,
             bgjax_s=bgjax_s, bgjax_first_call_s=first, bgjax_compile_s=first - bgjax_s,
@@ -308,7 +312,8 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
             batch_size=n_batch, bgjax_batched_s_per_run=batch_s,
             bgjax_batched_first_call_s=batch_first,
             scipy_s=scipy_s, scipy_error=relative_error(ivp, reference),
-            speedup=scipy_s / bgjax_s,
+            speedup=paired["speedup"], timing_rounds=paired["pairs"],
+            speedup_range=[paired["ratio_min"], paired["ratio_max"]],
             speedup_batched=None if batch_s is None else scipy_s / batch_s,
         ))  # fmt: skip
     return dict(samples=int(ts.shape[0]), duration_s=float(ts[-1] - ts[0]), runs=rows)
@@ -530,7 +535,7 @@ def _table(results: dict) -> str:
         "",
         "## Simulation (per run, after compilation)",
         "",
-        "| rtol | bgjax [ms] | bgjax batched [ms/run] | solve_ivp RK45 [ms] | speed-up "
+        "| rtol | bgjax [ms] | bgjax batched [ms/run] | solve_ivp RK45 [ms] | speed-up (range) "
         "| batched speed-up | bgjax compile [s] | bgjax error | solve_ivp error |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
@@ -542,7 +547,8 @@ def _table(results: dict) -> str:
             speedup_batched = f"{r['speedup_batched']:.1f}"
         lines.append(
             f"| {r['rtol']:g} | {1e3 * r['bgjax_s']:.2f} | {batched} "
-            f"| {1e3 * r['scipy_s']:.1f} | {r['speedup']:.1f} "
+            f"| {1e3 * r['scipy_s']:.1f} "
+            f"| {r['speedup']:.1f} ({r['speedup_range'][0]:.0f}–{r['speedup_range'][1]:.0f}) "
             f"| {speedup_batched} | {r['bgjax_compile_s']:.1f} "
             f"| {r['bgjax_error']:.1e} | {r['scipy_error']:.1e} |"
         )

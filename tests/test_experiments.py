@@ -88,7 +88,8 @@ METHODS = ("bgjax_single", "bgjax_batched", "scipy_lsim", "control_forced_respon
 def test_benchmark_results(run_script):
     out, returned = run_script("benchmark")
     data = json.loads((out / "benchmark.json").read_text())
-    keys = "config device problem reference methods gradient targets nonlinear_half_car gpu quick"
+    keys = ("config device problem reference methods single_vs_lsim_paired gradient targets "
+            "nonlinear_half_car gpu quick")
     assert set(keys.split()) <= set(data)
     assert data["quick"] is True
     assert data["device"]["cpu_count"] >= 1 and data["device"]["jax_devices"]
@@ -99,6 +100,10 @@ def test_benchmark_results(run_script):
         assert m["time_per_profile_s"] > 0 and m["first_call_s"] > 0, name
         assert m["speedup_vs_lsim"] > 0, name
     assert data["methods"]["bgjax_batched"]["n_profiles"] == 16
+    pair = data["single_vs_lsim_paired"]
+    assert pair["pairs"] == data["config"]["repeats_fast"]
+    assert pair["ratio_min"] <= pair["speedup"] <= pair["ratio_max"]
+    assert pair["fast_s"] > 0 and pair["slow_s"] > 0
     # The exact solution agrees with DOP853 at rtol 1e-12 ...
     assert data["reference"]["dop853_relative_difference"] < 1e-9
     # ... and every method that is exact for the same input agrees with it: bgjax's exact path
@@ -151,6 +156,9 @@ def test_nonlinear_benchmark_results(run_script):
     assert data["quick"] is True
     (run,) = data["simulation"]["runs"]  # one tolerance in a quick run
     assert run["rtol"] == 1e-6 and run["bgjax_s"] > 0 and run["scipy_s"] > 0
+    # The speed-up is the median of interleaved rounds' ratios (one round in a quick run).
+    assert run["timing_rounds"] == 1
+    assert run["speedup_range"][0] <= run["speedup"] <= run["speedup_range"][1]
     # Both routes against the tight DOP853 reference of the numpy model.
     assert run["bgjax_error"] < 1e-4 and run["scipy_error"] < 1e-2
     # A quick run leaves the batched simulation out.
