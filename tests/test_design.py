@@ -87,7 +87,8 @@ def test_active_limit_matches_grid_search(constrained, car, roads):
     # The optimiser improved comfort, compiled its step once and reported every step.
     assert result.comfort < 0.95 * result.start_comfort
     assert result.objective < result.start_objective
-    assert result.n_traces == 1 and result.n_steps == 150 and len(calls) == 150
+    # (at most once: an earlier test of the same structure may have compiled it already)
+    assert result.n_traces <= 1 and result.n_steps == 150 and len(calls) == 150
     assert [i for i, _ in calls] == list(range(150))
     assert result.history["objective"].shape == (150,)
     # The limit is satisfied and active at the end.
@@ -110,10 +111,32 @@ def test_active_limit_matches_grid_search(constrained, car, roads):
     np.testing.assert_allclose(result.comfort, comfort[-1], rtol=1e-8)
 
 
+def test_a_second_design_of_the_same_structure_reuses_the_compiled_step(constrained, car,
+                                                                         roads):  # fmt: skip
+    result, _ = constrained
+    # The same problem again: no new compilation, the same answer.
+    again = design(car, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": WS_LIMIT},
+                   steps=150)
+    assert again.n_traces == 0
+    np.testing.assert_array_equal(again.parameters, result.parameters)
+    # Another limit value and another start are leaves of the compiled step, not constants
+    # baked into it: the looser limit is met and active at its own value.
+    looser = 1.08 * WS_LIMIT
+    start = eqx.tree_at(lambda q: q.b_s, car, 0.9 * car.b_s)
+    other = design(start, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": looser},
+                   steps=150)
+    assert other.n_traces == 0
+    assert other.start[0] == pytest.approx(0.9 * float(car.b_s))
+    c = other.constraints["working_space_rms"]
+    assert c["limit"] == pytest.approx(looser) and c["satisfied"]
+    assert 0.99 * looser < c["worst"] <= 1.001 * looser
+    assert other.parameters[0] < result.parameters[0]  # a looser limit allows softer damping
+
+
 def test_pareto_front_trades_comfort_for_road_holding(car, roads):
     weights = np.array([0.0, 0.3, 0.6, 1.0])
     front = pareto_front(car, roads, SPEEDS, free=["k_s", "b_s"], weights=weights, steps=100)
-    assert front.n_traces == 1 and front.parameters.shape == (4, 2)
+    assert front.n_traces <= 1 and front.parameters.shape == (4, 2)
     # Comfort worsens and road holding improves as the road-holding weight grows.
     assert np.all(np.diff(front.comfort) > 0)
     assert np.all(np.diff(front.road_holding) < 0)

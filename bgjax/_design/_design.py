@@ -40,6 +40,7 @@ An optimum that lies outside the assemblable region therefore ends on its bounda
 by the tolerance, with the history's `step_scale` showing the rejected or shortened steps.
 """
 
+import functools
 import json
 import math
 import os
@@ -291,15 +292,36 @@ def _stack_roads(roads) -> RoadProfile:
     return roads
 
 
-class DesignProblem:
+class DesignProblem(eqx.Module):
     """A design problem: vehicle, free parameters, batch of roads × speeds and limits.
 
     Everything static (parameter paths and transforms, metric names, which metrics each limit
     constrains) is resolved here, once; its methods are pure functions of the unconstrained
-    parameter vector `theta` ([`bgjax.fit`][]'s reparameterisation, 0 at the start design).
+    parameter vector `theta` ([`bgjax.fit`][]'s reparameterisation). It is an equinox module
+    whose arrays (the vehicle's parameters, the roads, the speeds, the limits' values) are
+    leaves: [`design`][] and [`pareto_front`][] hand it to one module-level compiled step, so
+    a later call with the same structure (other start values, roads of the same length, other
+    limit values, other weights) reuses that compilation.
 
     **Arguments:** as [`design`][].
     """
+
+    vehicle: object
+    space: ParameterSpace
+    theta_start: Float[Array, " n_free"]
+    roads: RoadProfile
+    speeds: Float[Array, " n_speeds"]
+    simulate_options: dict
+    limit_values: dict[str, Float[Array, ""]]
+    road_labels: tuple[str, ...] = eqx.field(static=True)
+    layout: str = eqx.field(static=True)
+    wheelbase: float | None = eqx.field(static=True)
+    channels: tuple[str, ...] = eqx.field(static=True)
+    metric_names: tuple[str, ...] = eqx.field(static=True)
+    road_holding_names: tuple[str, ...] = eqx.field(static=True)
+    limits_apply_to: str = eqx.field(static=True)
+    # (limit key, the metric names it constrains), in the order the user gave the limits.
+    limit_metrics: tuple[tuple[str, tuple[str, ...]], ...] = eqx.field(static=True)
 
     def __init__(
         self,
@@ -322,7 +344,7 @@ class DesignProblem:
         self.space = ParameterSpace(vehicle, free)
         # θ of the vehicle's own values: the optimiser starts there (θ = 0 is the reference
         # value only for unbounded parameters; for bounded ones it is mid-range).
-        self.theta_start = np.asarray(self.space.to_theta(self.space.initial_physical()))
+        self.theta_start = jnp.asarray(self.space.to_theta(self.space.initial_physical()))
         self.roads = _stack_roads(roads)
         n_roads = self.roads.elevation.shape[0]
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
@@ -337,7 +359,7 @@ class DesignProblem:
         if len(self.road_labels) != n_roads:
             raise ValueError(f"{len(self.road_labels)} road labels for {n_roads} roads")
         self.layout = _default_layout(vehicle) if layout is None else layout
-        self.wheelbase = wheelbase
+        self.wheelbase = None if wheelbase is None else float(wheelbase)
         options = dict(simulate_options or {})
         for key in ("outputs", "throw"):
             if key in options:
@@ -358,7 +380,14 @@ class DesignProblem:
             raise ValueError(f"limits_apply_to must be 'every_run' or 'batch_mean', got "
                              f"{limits_apply_to!r}")
         self.limits_apply_to = limits_apply_to
-        self.limits = self._check_limits(limits or {})
+        checked = self._check_limits(limits or {})
+        self.limit_metrics = tuple((k, names) for k, (_, names) in checked.items())
+        self.limit_values = {k: jnp.asarray(v, dtype=float) for k, (v, _) in checked.items()}
+
+    @property
+    def limits(self) -> dict[str, tuple[float, tuple[str, ...]]]:
+        """Per limit key: its value and the metric names it constrains."""
+        return {k: (float(self.limit_values[k]), names) for k, names in self.limit_metrics}
 
     def _check_limits(self, limits: Mapping[str, float]) -> dict[str, tuple[float, tuple]]:
         out = {}
@@ -381,7 +410,7 @@ class DesignProblem:
     def n_constraints(self) -> int:
         per = 1 if self.limits_apply_to == "batch_mean" else (
             self.roads.elevation.shape[0] * self.speeds.shape[0])
-        return sum(len(m) for _, m in self.limits.values()) * per
+        return sum(len(m) for _, m in self.limit_metrics) * per
 
     def vehicle_at(self, theta: Float[Array, " n_free"]):
         """The vehicle at the unconstrained parameters `theta`."""
@@ -433,11 +462,11 @@ class DesignProblem:
         """Per limit, the normalised constraints `m / m_max − 1` (≤ 0 when satisfied), shape
         `(n_matched_metrics, n_roads, n_speeds)` or `(n_matched_metrics,)` for batch means."""
         out = {}
-        for key, (value, names) in self.limits.items():
+        for key, names in self.limit_metrics:
             m = jnp.stack([metrics[n] for n in names])
             if self.limits_apply_to == "batch_mean":
                 m = jnp.mean(m, axis=(1, 2))
-            out[key] = m / value - 1.0
+            out[key] = m / self.limit_values[key] - 1.0
         return out
 
     def constraint_vector(self, metrics) -> jax.Array:
@@ -470,7 +499,8 @@ class DesignResult:
       `max_violation` (largest `g`, clipped at 0), `lowest_margin`, `step_scale` (1 full
       step, < 1 shortened by backtracking, 0 rejected), `penalty` (μ); all at the iterate
       before each step.
-    - `n_steps`, `reason`; `n_traces`: how often the step function was compiled (1).
+    - `n_steps`, `reason`; `n_traces`: how often this call compiled the step function (1
+      for a new problem structure, 0 where an earlier call's compilation was reused).
     """
 
     vehicle: object
@@ -628,10 +658,89 @@ def _check_options(method, steps, penalty, penalty_growth, multiplier_every, opt
                          f"optax.adam(0.05)), got {type(optimiser).__name__}")
 
 
+@functools.lru_cache(maxsize=64)
 def _default_optimiser(steps: int) -> optax.GradientTransformation:
     # Adam whose step decays (cosine) to 1 % over the run: early steps move fast, late ones
-    # settle on an active limit instead of bouncing across it.
+    # settle on an active limit instead of bouncing across it. Cached: the compiled step is
+    # keyed on the optimiser object, so one object per `steps` lets later runs reuse it.
     return optax.adam(optax.cosine_decay_schedule(0.05, steps, alpha=0.01))
+
+
+class _StepSettings(eqx.Module):
+    """The optimiser's options that shape the compiled step (static) and the penalty
+    schedule's numbers (leaves)."""
+
+    optimiser: optax.GradientTransformation = eqx.field(static=True)
+    guard: AssemblyGuard = eqx.field(static=True)
+    augmented_lagrangian: bool = eqx.field(static=True)
+    multiplier_every: int = eqx.field(static=True)
+    penalty_growth: Float[Array, ""]
+    max_penalty: Float[Array, ""]
+
+
+def _lagrangian(problem: DesignProblem, settings: _StepSettings, theta, w, lam, mu, scales):
+    guard = settings.guard
+    vehicle = problem.vehicle_at(theta)
+    objective, metrics = problem.objective(theta, w[0], w[1], scales[0], scales[1])
+    comfort, road = problem.comfort_and_road_holding(metrics)
+    g = problem.constraint_vector(metrics)
+    if settings.augmented_lagrangian:
+        penalty_term = jnp.sum(jnp.maximum(lam + mu * g, 0.0) ** 2 - lam**2) / (2 * mu)
+    else:
+        penalty_term = 0.5 * mu * jnp.sum(jnp.maximum(g, 0.0) ** 2)
+    margins = guard.margins(vehicle)
+    total = objective + penalty_term
+    if guard.barrier_weight > 0:
+        total = total + guard.barrier_weight * _barrier(margins, guard.barrier_width)
+    violation = jnp.max(jnp.maximum(g, 0.0)) if g.shape[0] else jnp.zeros(())
+    aux = dict(objective=objective, comfort=comfort, road_holding=road,
+               max_violation=violation, lowest_margin=_lowest(margins), constraints=g,
+               detail=dict(metrics=metrics, margins=margins,
+                           limits=problem.constraint_values(metrics)))
+    return total, aux
+
+
+def _step(problem: DesignProblem, settings: _StepSettings, carry, w, scales):
+    """One optimiser step of one design: `(carry, record)`."""
+    theta, opt_state, lam, mu, count, last_violation = carry
+    guard = settings.guard
+    (total, aux), grad = jax.value_and_grad(_lagrangian, argnums=2, has_aux=True)(
+        problem, settings, theta, w, lam, mu, scales)
+    finite = jnp.isfinite(total) & jnp.all(jnp.isfinite(grad))
+    grad = jnp.where(finite, grad, 0.0)
+    updates, new_state = settings.optimiser.update(grad, opt_state, theta)
+    halvings = 0.5 ** jnp.arange(guard.backtracking)
+    ok = jax.vmap(lambda c: _all_positive(guard.margins(
+        problem.vehicle_at(theta + c * updates))))(halvings)
+    accepted = finite & jnp.any(ok)
+    scale = jnp.where(accepted, halvings[jnp.argmax(ok)], 0.0)
+    new_theta = theta + scale * updates
+    new_state = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new_state, opt_state)
+    g = aux.pop("constraints")
+    violation = aux["max_violation"]
+    if settings.augmented_lagrangian and g.shape[0]:
+        outer = (count + 1) % settings.multiplier_every == 0
+        lam = jnp.where(outer & finite, jnp.maximum(lam + mu * g, 0.0), lam)
+        grow = outer & (violation > 0.25 * last_violation)
+        new_mu = jnp.where(grow, jnp.minimum(mu * settings.penalty_growth,
+                                             settings.max_penalty), mu)
+        last_violation = jnp.where(outer, violation, last_violation)
+    else:
+        new_mu = mu
+    record = dict(aux, lagrangian=total, step_scale=scale, finite=finite, penalty=mu)
+    return (new_theta, new_state, lam, new_mu, count + 1, last_violation), record
+
+
+# How often `_design_step` has been traced (each trace is a compilation), for the results'
+# `n_traces`.
+_STEP_TRACES = [0]
+
+
+@eqx.filter_jit
+def _design_step(problem: DesignProblem, settings: _StepSettings, carry, w, scales):
+    """One step of every design at once (`vmap` over the designs' carries and weights)."""
+    _STEP_TRACES[0] += 1
+    return jax.vmap(lambda c, ww: _step(problem, settings, c, ww, scales))(carry, w)
 
 
 def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser, steps, penalty,
@@ -640,12 +749,19 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
     weights), all from the problem's start design.
 
     One compiled function does everything: the step, and (called once more at the start and
-    at the end, its update discarded) the evaluation of the start and the final designs.
+    at the end, its update discarded) the evaluation of the start and the final designs. It
+    is compiled once per problem structure, number of designs and options, not per call.
     """
     n = weights.shape[0]
     optimiser = _default_optimiser(steps) if optimiser is None else optimiser
     n_free = problem.space.size
-    is_al = method == "augmented_lagrangian"
+    settings = _StepSettings(
+        optimiser=optimiser, guard=guard, augmented_lagrangian=method == "augmented_lagrangian",
+        multiplier_every=int(multiplier_every), penalty_growth=jnp.asarray(penalty_growth,
+                                                                           dtype=float),
+        max_penalty=jnp.asarray(max_penalty, dtype=float),
+    )  # fmt: skip
+    traces_before = _STEP_TRACES[0]
 
     start_margins = guard.margins(problem.vehicle)
     failing = [k for k, v in start_margins.items() if not bool(jnp.asarray(v) > 0)]
@@ -653,59 +769,8 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
         raise ValueError(f"the start design is not assemblable with the required margin "
                          f"(AssemblyGuard): {failing}")
 
-    def lagrangian(theta, w, lam, mu, scales):
-        vehicle = problem.vehicle_at(theta)
-        objective, metrics = problem.objective(theta, w[0], w[1], scales[0], scales[1])
-        comfort, road = problem.comfort_and_road_holding(metrics)
-        g = problem.constraint_vector(metrics)
-        if is_al:
-            penalty_term = jnp.sum(jnp.maximum(lam + mu * g, 0.0) ** 2 - lam**2) / (2 * mu)
-        else:
-            penalty_term = 0.5 * mu * jnp.sum(jnp.maximum(g, 0.0) ** 2)
-        margins = guard.margins(vehicle)
-        total = objective + penalty_term
-        if guard.barrier_weight > 0:
-            total = total + guard.barrier_weight * _barrier(margins, guard.barrier_width)
-        violation = jnp.max(jnp.maximum(g, 0.0)) if g.shape[0] else jnp.zeros(())
-        aux = dict(objective=objective, comfort=comfort, road_holding=road,
-                   max_violation=violation, lowest_margin=_lowest(margins), constraints=g,
-                   detail=dict(metrics=metrics, margins=margins,
-                               limits=problem.constraint_values(metrics)))
-        return total, aux
-
-    def feasible(theta):
-        return _all_positive(guard.margins(problem.vehicle_at(theta)))
-
-    halvings = 0.5 ** jnp.arange(guard.backtracking)
-
-    def step(carry, w, scales):
-        theta, opt_state, lam, mu, count, last_violation = carry
-        (total, aux), grad = jax.value_and_grad(lagrangian, has_aux=True)(
-            theta, w, lam, mu, scales)
-        finite = jnp.isfinite(total) & jnp.all(jnp.isfinite(grad))
-        grad = jnp.where(finite, grad, 0.0)
-        updates, new_state = optimiser.update(grad, opt_state, theta)
-        ok = jax.vmap(lambda c: feasible(theta + c * updates))(halvings)
-        accepted = finite & jnp.any(ok)
-        scale = jnp.where(accepted, halvings[jnp.argmax(ok)], 0.0)
-        new_theta = theta + scale * updates
-        new_state = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new_state, opt_state)
-        g = aux.pop("constraints")
-        violation = aux["max_violation"]
-        if is_al and g.shape[0]:
-            outer = (count + 1) % multiplier_every == 0
-            lam = jnp.where(outer & finite, jnp.maximum(lam + mu * g, 0.0), lam)
-            grow = outer & (violation > 0.25 * last_violation)
-            new_mu = jnp.where(grow, jnp.minimum(mu * penalty_growth, max_penalty), mu)
-            last_violation = jnp.where(outer, violation, last_violation)
-        else:
-            new_mu = mu
-        record = dict(aux, lagrangian=total, step_scale=scale, finite=finite, penalty=mu)
-        return (new_theta, new_state, lam, new_mu, count + 1, last_violation), record
-
-    traced_step = eqx.debug.assert_max_traces(jax.vmap(step, in_axes=(0, 0, None)),
-                                              max_traces=1)
-    run_step = eqx.filter_jit(traced_step)
+    def run_step(carry, w, scales):
+        return _design_step(problem, settings, carry, w, scales)
 
     theta0 = jnp.broadcast_to(jnp.asarray(problem.theta_start), (n, n_free))
     carry = (theta0, jax.vmap(optimiser.init)(theta0), jnp.zeros((n, problem.n_constraints)),
@@ -756,7 +821,7 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
     return dict(start=start["detail"], final=final["detail"], start_summary=start,
                 final_summary=final, physical=physical, history=history,
                 comfort_ref=comfort_ref, road_ref=road_ref, reason=reason,
-                n_steps=len(records), n_traces=eqx.debug.get_num_traces(traced_step))
+                n_steps=len(records), n_traces=_STEP_TRACES[0] - traces_before)
 
 
 def _constraint_summary(problem, start, final, i, constraint_tolerance):
