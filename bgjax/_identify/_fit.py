@@ -114,8 +114,11 @@ def _check_runs(model, runs: Sequence[RideRun]):
 
 
 def _output_names(model):
-    return model.linear_model().output_names if hasattr(model, "linear_model") else (
-        model.output_names)
+    if not hasattr(model, "linear_model"):
+        return model.output_names
+    # Abstractly: the names are static, and building the model here would cost a compilation
+    # of its own (the parameters' run-time checks come with the first simulation).
+    return eqx.filter_eval_shape(lambda m: m.linear_model(), model).output_names
 
 
 def _band_matrix(n, dt, band):
@@ -386,7 +389,7 @@ def fit(
     # Start values.
     p0 = space.initial_physical()
     # θ of the model's own values: 0 for log and linear transforms, the logit for bounded ones.
-    theta_starts = [np.asarray(space.to_theta(p0))]
+    theta_starts = [np.asarray(_to_theta(space, p0))]
     if starts is not None:
         theta_starts = []
         for s in starts:
@@ -395,7 +398,7 @@ def fit(
             # transforms' ranges: a bad start is a clear error naming the parameter.
             _check_modules(trial)
             values = ParameterSpace(trial, [q.path for q in space.parameters])
-            theta = np.asarray(space.to_theta(values.initial_physical()))
+            theta = np.asarray(_to_theta(space, values.initial_physical()))
             _check_start_range(space, values.initial_physical(), theta)
             theta_starts.append(theta)
     if n_starts > 1:
@@ -406,7 +409,8 @@ def fit(
         lo, hi = _bounds_arrays(space)
         margin = np.where(np.isfinite(hi - lo), 0.01 * (hi - lo), 0.0)
         extra = np.clip(extra, (lo + margin)[None, :], (hi - margin)[None, :])
-        theta_starts += list(np.asarray(jax.vmap(space.to_theta)(jnp.asarray(extra))))
+        extra_theta = jax.vmap(lambda p: _to_theta(space, p))(jnp.asarray(extra))
+        theta_starts += list(np.asarray(extra_theta))
     theta_starts = jnp.asarray(np.stack(theta_starts))
 
     best = theta_starts[0]
@@ -419,12 +423,10 @@ def fit(
         solver, problem, best, max_steps, progress,
         lambda theta: _start_failure(model, space, runs, options, theta),
     )
-    p_hat = space.to_physical(theta)
+    p_hat, dp_dtheta = (np.asarray(x) for x in _physical(space, theta))
     r = np.asarray(r)
     # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
-    dp_dtheta = np.diag(np.asarray(jax.jacfwd(space.to_physical)(theta)))
     jac = np.asarray(jac_theta) / dp_dtheta
-    p_hat = np.asarray(p_hat)
     n_res, n_par = jac.shape
     dof = max(n_res - n_par, 1)
     s2 = float(r @ r) / dof
@@ -452,11 +454,11 @@ def fit(
         )
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
-    model_hat = space.apply(model, jnp.asarray(p_hat))
+    model_hat = _apply(space, model, jnp.asarray(p_hat))
     return FitResult(
         model=model_hat,
         labels=labels,
-        start=np.asarray(space.to_physical(best)),
+        start=np.asarray(_physical(space, best)[0]),
         estimate=p_hat,
         std=std,
         lower=p_hat - _Z95 * std,
@@ -559,6 +561,25 @@ def _solve_starts(solver, problem: _Problem, theta_starts, max_steps):
 _OPTIONS, _TAGS = {}, frozenset()
 
 
+# The parameter transforms, compiled: run eagerly, each of their operations would compile on
+# its own on first use (a few dozen small compilations per fit).
+@eqx.filter_jit
+def _to_theta(space: ParameterSpace, p):
+    return space.to_theta(p)
+
+
+@eqx.filter_jit
+def _physical(space: ParameterSpace, theta):
+    """`(p(θ), dp/dθ)`: each parameter's transform acts on it alone, so one JVP along ones
+    gives the (diagonal) Jacobian."""
+    return jax.jvp(space.to_physical, (theta,), (jnp.ones_like(theta),))
+
+
+@eqx.filter_jit
+def _apply(space: ParameterSpace, model, p):
+    return space.apply(model, p)
+
+
 def _structs(fn, theta):
     return jax.eval_shape(lambda: fn(theta, None))
 
@@ -587,7 +608,8 @@ def _step(solver, problem: _Problem, theta, state):
     fn = _objective(solver, problem)
     theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
     done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
-    return theta, state, done, result, _loss_of(theta, state, problem)
+    ok = result == optx.RESULTS.successful
+    return theta, state, done, result, ok, _loss_of(theta, state, problem)
 
 
 @eqx.filter_jit
@@ -607,11 +629,11 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     if not bool(success):
         raise ValueError(start_failure(theta))
     state = _init(solver, problem, theta)
-    history = [0.5 * float(jnp.sum(r**2))]
+    history = [0.5 * float(np.sum(np.asarray(r) ** 2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     result = optx.RESULTS.successful
     for n in range(1, max_steps + 1):
-        theta, state, done, result, loss = _step(solver, problem, theta, state)
+        theta, state, done, result, ok, loss = _step(solver, problem, theta, state)
         history.append(float(loss))
         if progress is not None:
             progress(n, float(loss))
@@ -619,7 +641,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
             reason = "the loss became non-finite (a simulation failed at these parameters)"
             break
         if bool(done):
-            converged = result == optx.RESULTS.successful
+            converged = bool(ok)
             reason = "converged (relative and absolute tolerances met)" if converged else str(
                 result)
             break
