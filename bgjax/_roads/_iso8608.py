@@ -219,7 +219,19 @@ def iso8608_profile(
     )
     if not in_band.any():
         raise ValueError("No harmonic of the record falls inside the band; widen it.")
-    safe_frequency = jnp.asarray(np.where(in_band, frequency, 1.0))
+    safe_frequency = np.where(in_band, frequency, 1.0)
+    elevation = _synthesise(key, roughness, waviness, safe_frequency, in_band, tracks,
+                            frequency_step=frequency_step, n_points=n_points)
+    return RoadProfile(start_distance=start_distance, spacing=spacing, elevation=elevation)
+
+
+# One compiled program per grid and track model: run eagerly, each of its operations would
+# compile on its own on first use (about a second for a new grid).
+@eqx.filter_jit
+def _synthesise(
+    key, roughness, waviness, safe_frequency, in_band, tracks, *, frequency_step: float,
+    n_points: int,
+) -> Float[Array, "n_points n_tracks"]:
     psd = iso8608_displacement_psd(safe_frequency, roughness, waviness)
     amplitude = jnp.where(in_band, jnp.sqrt(2.0 * psd * frequency_step), 0.0)
 
@@ -228,15 +240,13 @@ def iso8608_profile(
         return jnp.fft.irfft(0.5 * n_points * harmonics, n=n_points)
 
     left_key, right_key = jax.random.split(key)
-    left = amplitude * _random_phasors(left_key, frequency.size)
+    left = amplitude * _random_phasors(left_key, safe_frequency.shape[0])
     if tracks is None:
-        elevation = synthesise(left)[:, None]
-    else:
-        coherence = tracks(safe_frequency)
-        independent = amplitude * _random_phasors(right_key, frequency.size)
-        right = coherence * left + jnp.sqrt(1.0 - coherence**2) * independent
-        elevation = jnp.stack([synthesise(left), synthesise(right)], axis=1)
-    return RoadProfile(start_distance=start_distance, spacing=spacing, elevation=elevation)
+        return synthesise(left)[:, None]
+    coherence = tracks(safe_frequency)
+    independent = amplitude * _random_phasors(right_key, safe_frequency.shape[0])
+    right = coherence * left + jnp.sqrt(1.0 - coherence**2) * independent
+    return jnp.stack([synthesise(left), synthesise(right)], axis=1)
 
 
 def _random_phasors(key: PRNGKeyArray, n: int) -> Array:
