@@ -158,6 +158,13 @@ def test_a_bounded_parameter_starts_at_the_vehicles_value(car, roads):
     np.testing.assert_allclose(result.history["comfort"][0], comfort[0], rtol=1e-9)
     with pytest.raises(ValueError, match=r"start value of 'k_s' \(20000.0\) is outside"):
         design(car, roads, SPEEDS, free={"k_s": (30e3, 60e3)}, steps=1)
+    # Bounds as a list or an array are the same bounds (and the same compiled step).
+    for bounds in ([10e3, 60e3], np.array([10e3, 60e3])):
+        again = design(car, roads, SPEEDS, free={"k_s": bounds}, steps=1)
+        assert again.n_traces == 0
+        np.testing.assert_array_equal(again.parameters, result.parameters)
+    with pytest.raises(ValueError, match="bounds of 'k_s' must be a pair"):
+        design(car, roads, SPEEDS, free={"k_s": 3e4}, steps=1)
 
 
 def test_assembly_guard_stops_at_the_boundary():

@@ -300,8 +300,10 @@ class DesignProblem(eqx.Module):
     parameter vector `theta` ([`bgjax.fit`][]'s reparameterisation). It is an equinox module
     whose arrays (the vehicle's parameters, the roads, the speeds, the limits' values) are
     leaves: [`design`][] and [`pareto_front`][] hand it to one module-level compiled step, so
-    a later call with the same structure (other start values, roads of the same length, other
-    limit values, other weights) reuses that compilation.
+    a later call with the same structure reuses that compilation: other start values (of the
+    same sign, so the same log or linear transform), roads of the same length, other limit
+    values or weights. The free parameters' paths and bounds, the metric names and the limits'
+    keys are static: changing them compiles anew.
 
     **Arguments:** as [`design`][].
     """
@@ -750,7 +752,9 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
 
     One compiled function does everything: the step, and (called once more at the start and
     at the end, its update discarded) the evaluation of the start and the final designs. It
-    is compiled once per problem structure, number of designs and options, not per call.
+    is compiled once per problem structure, number of designs and options, not per call; a
+    custom optimiser is part of that key by identity (one object reused across calls shares
+    the compilation, a new `optax.adam(...)` per call compiles each time).
     """
     n = weights.shape[0]
     optimiser = _default_optimiser(steps) if optimiser is None else optimiser
@@ -887,8 +891,10 @@ def design(
     - `limits_apply_to`: `"every_run"` (each road and speed must meet the limit) or
       `"batch_mean"` (the mean over the batch must).
     - `method`: `"augmented_lagrangian"` or `"penalty"` (fixed `penalty`).
-    - `optimiser`: an optax transformation (default `optax.adam(0.05)`, steps in the
-      reparameterised space: 0.05 is about 5 % of a positive parameter).
+    - `optimiser`: an optax transformation (default Adam at 0.05, decaying (cosine) to 1 % of
+      that over the steps; steps in the reparameterised space: 0.05 is about 5 % of a
+      positive parameter). The compiled step is
+      keyed on this object: reuse one object across calls to reuse the compilation.
     - `steps`: optimiser steps.
     - `penalty`, `penalty_growth`, `max_penalty`, `multiplier_every`: `μ` and its schedule.
     - `constraint_tolerance`: a limit counts as met when `m / m_max − 1 ≤` this.
@@ -971,7 +977,8 @@ def pareto_front(
     simulate_options: Mapping | None = None,
 ) -> ParetoResult:
     """The comfort / road-holding Pareto front: one design per weight, all optimised at once
-    (the optimiser step is `vmap`ped over the weights: one compilation, one loop).
+    (the optimiser step is `vmap`ped over the weights: one loop, and one compilation unless an
+    earlier run of the same structure and number of weights made it).
 
     Design `i` minimises `(1 − w_i) · a_w / a_w,0 + w_i · τ / τ_0`; a weighted sum finds the
     convex part of the front. As `w` grows, road holding improves and comfort worsens.

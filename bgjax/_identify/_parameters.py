@@ -83,7 +83,11 @@ class ParameterSpace(eqx.Module):
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"free parameter {path!r} has a non-finite start value")
             if bounds is not None:
-                lo, hi = (float(b) for b in bounds)
+                try:
+                    lo, hi = (float(b) for b in bounds)
+                except (TypeError, ValueError):
+                    raise ValueError(f"bounds of {path!r} must be a pair (lo, hi) of numbers, "
+                                     f"got {bounds!r}") from None
                 if not lo < hi:
                     raise ValueError(f"bounds of {path!r} must satisfy lo < hi, got {bounds}")
                 if np.any(value <= lo) or np.any(value >= hi):
@@ -93,7 +97,10 @@ class ParameterSpace(eqx.Module):
                 transform = "log"
             else:
                 transform = "linear"
-            params.append(FreeParameter(path, transform, bounds, value))
+            # Plain floats: the bounds are static (hashed by the compiled functions), so a
+            # list or an array given by the user must not reach the module.
+            params.append(FreeParameter(path, transform, None if bounds is None else (lo, hi),
+                                        value))
             sizes.append(int(value.size))
         if not params:
             raise ValueError("no free parameters given")
