@@ -138,37 +138,50 @@ def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs
                    inner: int = 5) -> dict:  # fmt: skip
     """The speed-up of `fast` over `slow` from interleaved timings.
 
-    Each of `pairs` rounds times `slow` once and, right beside it, `fast` `inner` times (their
-    median: one fast call is short enough for a single interruption to dominate it). The
-    speed-up is the median over rounds of `slow / fast`. Both sides of a ratio run under the
-    same load, so a machine whose load drifts during the run (other work, frequency changes)
-    moves both of them, where separate medians taken minutes apart would credit the drift to
-    one side. Both callables must already be warm (compiled) and block until done.
+    Each of `pairs` rounds times `slow` once and, right beside it, a block of `inner`
+    back-to-back calls of `fast` (one fast call is too short to time on its own), the two in
+    alternating order. A round's ratio is `slow` over the block's mean: both sides are plain
+    wall times over comparable spans, so an interruption costs either side alike. The speed-up
+    is the median over rounds of those ratios. Both sides of a ratio run under the same load,
+    so a machine whose load drifts during the run (other work, frequency changes) moves both,
+    where separate medians taken minutes apart would credit the drift to one side. Both
+    callables must already be warm (compiled) and block until done.
 
     **Returns:** `speedup`, `ratio_min`, `ratio_max`, `fast_s` and `slow_s` (medians over
-    rounds) and `pairs`.
+    rounds of the block means and of the slow times), `ratio_of_medians` (`slow_s / fast_s`,
+    a cross-check) and `pairs`.
     """
     import statistics
     import time
 
-    ratios, fast_times, slow_times = [], [], []
-    for _ in range(max(1, pairs)):
+    def time_slow():
         t = time.perf_counter()
         slow()
-        slow_times.append(time.perf_counter() - t)
-        inner_times = []
+        return time.perf_counter() - t
+
+    def time_fast():
+        t = time.perf_counter()
         for _ in range(max(1, inner)):
-            t = time.perf_counter()
             fast()
-            inner_times.append(time.perf_counter() - t)
-        fast_times.append(statistics.median(inner_times))
+        return (time.perf_counter() - t) / max(1, inner)
+
+    ratios, fast_times, slow_times = [], [], []
+    for i in range(max(1, pairs)):
+        if i % 2 == 0:
+            slow_times.append(time_slow())
+            fast_times.append(time_fast())
+        else:
+            fast_times.append(time_fast())
+            slow_times.append(time_slow())
         ratios.append(slow_times[-1] / fast_times[-1])
+    fast_s, slow_s = statistics.median(fast_times), statistics.median(slow_times)
     return {
         "speedup": statistics.median(ratios),
         "ratio_min": min(ratios),
         "ratio_max": max(ratios),
-        "fast_s": statistics.median(fast_times),
-        "slow_s": statistics.median(slow_times),
+        "fast_s": fast_s,
+        "slow_s": slow_s,
+        "ratio_of_medians": slow_s / fast_s,
         "pairs": len(ratios),
     }
 

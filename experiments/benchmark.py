@@ -14,7 +14,7 @@ One run times, on the machine it runs on and in float64:
 and reports time per profile (median of several warm repeats, `block_until_ready`), first-call
 and compile time, and each method's error against the exact solution. The single-profile
 speed-up over lsim that the target judges comes from interleaved rounds (one lsim run beside
-five bgjax runs, the median of the rounds' ratios), so that a machine whose load drifts
+a block of five bgjax runs, the median of the rounds' ratios), so that a machine whose load drifts
 during the run moves both sides of each ratio alike. Results go to
 `benchmark.json` and `benchmark.md` in a new output folder, with a PASS/FAIL column for each of
 the performance targets. The numbers are reported as measured; targets that fail, fail.
@@ -736,9 +736,10 @@ def markdown_table(results: dict) -> str:
         ]
     pair = results["single_vs_lsim_paired"]
     lines += [
-        f"Interleaved timing, one profile: {pair['pairs']} rounds of one lsim run beside five "
-        f"bgjax runs: bgjax {_fmt(1e3 * pair['fast_s'])} ms, lsim {_fmt(1e3 * pair['slow_s'])} "
-        f"ms (medians), speed-up {_fmt(pair['speedup'])} (median of the rounds' ratios; range "
+        f"Interleaved timing, one profile: {pair['pairs']} rounds of one lsim run beside a "
+        f"block of five bgjax runs, in alternating order: bgjax {_fmt(1e3 * pair['fast_s'])} "
+        f"ms, lsim {_fmt(1e3 * pair['slow_s'])} ms (medians), speed-up "
+        f"{_fmt(pair['speedup'])} (median of the rounds' ratios; range "
         f"{_fmt(pair['ratio_min'])}–{_fmt(pair['ratio_max'])}).",
         "",
         "| target | measured | status |", "|---|---:|---|",

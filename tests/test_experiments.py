@@ -12,6 +12,7 @@ import importlib
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -81,6 +82,36 @@ def test_script_quick_mode_writes_well_formed_outputs(name, run_script):
             assert not _non_finite(data), f"{path}: non-finite values at {_non_finite(data)}"
 
 
+def test_paired_speedup_times_both_sides_alike(monkeypatch):
+    """Against a fake clock: rounds alternate which side goes first, a fast block's interruption
+    counts in its mean (as one in the slow call counts in its time), and the speed-up is the
+    median of the rounds' ratios."""
+    from experiments._common import paired_speedup
+
+    clock, calls = [0.0], []
+    slow_times = iter([1.0, 1.2, 0.8, 5.0, 1.0])  # round 3 interrupted
+    fast_times = iter([0.01] * 9 + [0.06] + [0.01] * 15)  # round 1's last call interrupted
+
+    def slow():
+        calls.append("s")
+        clock[0] += next(slow_times)
+
+    def fast():
+        calls.append("f")
+        clock[0] += next(fast_times)
+
+    monkeypatch.setattr(time, "perf_counter", lambda: clock[0])
+    out = paired_speedup(fast, slow, pairs=5, inner=5)
+    block = "f" * 5
+    assert "".join(calls) == "s" + block + block + "s" + "s" + block + block + "s" + "s" + block
+    # Ratios 100, 1.2 / 0.02 = 60, 80, 500, 100.
+    assert out["pairs"] == 5
+    assert out["speedup"] == pytest.approx(100.0)
+    assert out["ratio_min"] == pytest.approx(60.0) and out["ratio_max"] == pytest.approx(500.0)
+    assert out["fast_s"] == pytest.approx(0.01) and out["slow_s"] == pytest.approx(1.0)
+    assert out["ratio_of_medians"] == pytest.approx(100.0)
+
+
 METHODS = ("bgjax_single", "bgjax_batched", "scipy_lsim", "control_forced_response",
            "scipy_solve_ivp_rk45", "bgjax_diffrax_tsit5")  # fmt: skip
 
@@ -102,8 +133,8 @@ def test_benchmark_results(run_script):
     assert data["methods"]["bgjax_batched"]["n_profiles"] == 16
     pair = data["single_vs_lsim_paired"]
     assert pair["pairs"] == data["config"]["repeats_fast"]
-    assert pair["ratio_min"] <= pair["speedup"] <= pair["ratio_max"]
     assert pair["fast_s"] > 0 and pair["slow_s"] > 0
+    assert pair["ratio_of_medians"] == pytest.approx(pair["slow_s"] / pair["fast_s"])
     # The exact solution agrees with DOP853 at rtol 1e-12 ...
     assert data["reference"]["dop853_relative_difference"] < 1e-9
     # ... and every method that is exact for the same input agrees with it: bgjax's exact path
@@ -156,9 +187,10 @@ def test_nonlinear_benchmark_results(run_script):
     assert data["quick"] is True
     (run,) = data["simulation"]["runs"]  # one tolerance in a quick run
     assert run["rtol"] == 1e-6 and run["bgjax_s"] > 0 and run["scipy_s"] > 0
-    # The speed-up is the median of interleaved rounds' ratios (one round in a quick run).
+    # The speed-up is the median of interleaved rounds' ratios: one round in a quick run, whose
+    # ratio is that of the two reported times.
     assert run["timing_rounds"] == 1
-    assert run["speedup_range"][0] <= run["speedup"] <= run["speedup_range"][1]
+    assert run["speedup"] == pytest.approx(run["scipy_s"] / run["bgjax_s"])
     # Both routes against the tight DOP853 reference of the numpy model.
     assert run["bgjax_error"] < 1e-4 and run["scipy_error"] < 1e-2
     # A quick run leaves the batched simulation out.
