@@ -135,44 +135,43 @@ def jit_if_quick(quick: bool, fn: Callable) -> Callable:
 
 
 def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs: int, *,
-                   inner: int = 5) -> dict:  # fmt: skip
-    """The speed-up of `fast` over `slow` from interleaved timings.
+                   inner: int = 5, warmup: int = 1) -> dict:  # fmt: skip
+    """The speed-up of `fast` over `slow` from alternating blocks of steady-state calls.
 
-    Each of `pairs` rounds times `slow` once and, right beside it, a block of `inner`
-    back-to-back calls of `fast` (one fast call is too short to time on its own), the two in
-    alternating order. A round's ratio is `slow` over the block's mean: both sides are plain
-    wall times over comparable spans, so an interruption costs either side alike. The speed-up
-    is the median over rounds of those ratios. Both sides of a ratio run under the same load,
-    so a machine whose load drifts during the run (other work, frequency changes) moves both,
-    where separate medians taken minutes apart would credit the drift to one side. Both
-    callables must already be warm (compiled) and block until done.
+    Each of `pairs` rounds runs one block per side, in alternating order: `warmup` untimed
+    calls, then timed ones (`inner` back-to-back calls of `fast`, whose single calls are too
+    short to time alone; one call of `slow`). A block's time is the mean of its timed calls, so
+    an interruption costs either side alike, and the warm-up calls absorb what the other
+    side's block left behind (caches, idle threads): each side is timed as it runs in its own
+    loop, the way a user calls it. A round's ratio is slow over fast and the speed-up is the
+    median over rounds. Both blocks of a round see the same machine load, so a load that
+    drifts during the run moves both, where medians taken minutes apart would credit the
+    drift to one side. Both callables must already be compiled and block until done.
 
     **Returns:** `speedup`, `ratio_min`, `ratio_max`, `fast_s` and `slow_s` (medians over
-    rounds of the block means and of the slow times), `ratio_of_medians` (`slow_s / fast_s`,
-    a cross-check) and `pairs`.
+    rounds of the block times), `ratio_of_medians` (`slow_s / fast_s`, a cross-check),
+    `pairs`, `inner` and `warmup`.
     """
     import statistics
     import time
 
-    def time_slow():
+    def block(fn, n):
+        for _ in range(warmup):
+            fn()
         t = time.perf_counter()
-        slow()
-        return time.perf_counter() - t
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t) / n
 
-    def time_fast():
-        t = time.perf_counter()
-        for _ in range(max(1, inner)):
-            fast()
-        return (time.perf_counter() - t) / max(1, inner)
-
+    n_fast = max(1, inner)
     ratios, fast_times, slow_times = [], [], []
     for i in range(max(1, pairs)):
         if i % 2 == 0:
-            slow_times.append(time_slow())
-            fast_times.append(time_fast())
+            slow_times.append(block(slow, 1))
+            fast_times.append(block(fast, n_fast))
         else:
-            fast_times.append(time_fast())
-            slow_times.append(time_slow())
+            fast_times.append(block(fast, n_fast))
+            slow_times.append(block(slow, 1))
         ratios.append(slow_times[-1] / fast_times[-1])
     fast_s, slow_s = statistics.median(fast_times), statistics.median(slow_times)
     return {
@@ -183,6 +182,8 @@ def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs
         "slow_s": slow_s,
         "ratio_of_medians": slow_s / fast_s,
         "pairs": len(ratios),
+        "inner": n_fast,
+        "warmup": warmup,
     }
 
 

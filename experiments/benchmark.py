@@ -13,9 +13,11 @@ One run times, on the machine it runs on and in float64:
 
 and reports time per profile (median of several warm repeats, `block_until_ready`), first-call
 and compile time, and each method's error against the exact solution. The single-profile
-speed-up over lsim that the target judges comes from interleaved rounds (one lsim run beside
-a block of five bgjax runs, the median of the rounds' ratios), so that a machine whose load drifts
-during the run moves both sides of each ratio alike. Results go to
+speed-up over lsim that the target judges comes from alternating rounds (a block of five bgjax
+runs and one lsim run, each after an untimed warm-up call; the median of the rounds' ratios,
+`experiments._common.paired_speedup`), so that a machine whose load drifts during the run
+moves both sides of each ratio alike; the table's own medians are reported beside it.
+Results go to
 `benchmark.json` and `benchmark.md` in a new output folder, with a PASS/FAIL column for each of
 the performance targets. The numbers are reported as measured; targets that fail, fail.
 
@@ -146,7 +148,7 @@ TARGETS = (
     ("batched_speedup_vs_lsim", "batched bgjax speed-up over scipy.signal.lsim >= 300", 300.0,
      "min"),
     ("single_speedup_vs_lsim", "single-profile bgjax speed-up over lsim (after compile, "
-     "interleaved timings) >= 20", 20.0, "min"),
+     "alternating rounds) >= 20", 20.0, "min"),
     ("bgjax_relative_error", "bgjax error relative to the exact solution <= 1e-8", 1e-8, "max"),
     ("gradient_forward_ratio", "reverse-mode gradient time / forward time <= 3", 3.0, "max"),
     ("single_first_call_s", "bgjax first call (trace + compile + run) [s] <= 2", 2.0, "max"),
@@ -563,9 +565,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             m["speedup_vs_lsim"] = lsim_time / m["time_per_profile_s"]
         results["methods"] = methods
 
-        # The single-profile target from interleaved timings: each lsim run beside five bgjax
-        # runs, so that both sides of a ratio see the same load (the medians above were taken
-        # minutes apart).
+        # The single-profile target from alternating rounds of both, so that both sides of a
+        # ratio see the same load (the medians above were taken minutes apart).
         progress("bgjax one profile and lsim, timed in turn")
         results["single_vs_lsim_paired"] = paired_speedup(
             lambda: _block(single(car, inputs)), lsim, pairs=config.repeats_fast)
@@ -736,9 +737,10 @@ def markdown_table(results: dict) -> str:
         ]
     pair = results["single_vs_lsim_paired"]
     lines += [
-        f"Interleaved timing, one profile: {pair['pairs']} rounds of one lsim run beside a "
-        f"block of five bgjax runs, in alternating order: bgjax {_fmt(1e3 * pair['fast_s'])} "
-        f"ms, lsim {_fmt(1e3 * pair['slow_s'])} ms (medians), speed-up "
+        f"Alternating rounds, one profile: {pair['pairs']} rounds of a block of five bgjax "
+        f"runs and one lsim run, each after an untimed warm-up call: bgjax "
+        f"{_fmt(1e3 * pair['fast_s'])} ms, lsim {_fmt(1e3 * pair['slow_s'])} ms (medians), "
+        f"speed-up "
         f"{_fmt(pair['speedup'])} (median of the rounds' ratios; range "
         f"{_fmt(pair['ratio_min'])}–{_fmt(pair['ratio_max'])}).",
         "",

@@ -10,9 +10,10 @@ complex-step differentiation, preloads from the statics), as in the model's test
 `scipy.integrate.solve_ivp` (RK45, the same order and the same `rtol`/`atol`) of the numpy
 model, both fed the same input (the road elevation linear between samples, its rate constant
 per interval), from rest. Time per run after compilation (`block_until_ready`), measured in
-interleaved rounds, one solve_ivp run beside a block of five bgjax runs in alternating order,
-so that both sides of each ratio see the same machine load; the speed-up is the median of the
-rounds' ratios, reported with their range. Also bgjax's compile time, a batch of parameter
+alternating rounds (a block of five bgjax runs and one solve_ivp run, each after an untimed
+warm-up call; `experiments._common.paired_speedup`), so that both sides of each ratio see the
+same machine load; the speed-up is the median of the rounds' ratios, reported with their
+range. Also bgjax's compile time, a batch of parameter
 sets through `jax.vmap`, and each route's error against a tight reference: DOP853 at rtol
 1e-12 integrated piece by piece between the kerb's corners (where the input is smooth).
 Target of the issue: bgjax ≥ 100× faster than solve_ivp at equal tolerance.
@@ -297,8 +298,8 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
                                    5) / n_batch  # fmt: skip
         progress(f"solve_ivp RK45 at rtol {rtol:g}, timed in turn with bgjax")
         ivp = solve_ivp_run(car, ts, elevation, rate, rtol, atol)
-        # Interleaved: each solve_ivp run beside a block of five bgjax runs, the speed-up the
-        # median of the rounds' ratios (see experiments._common.paired_speedup).
+        # Alternating rounds of both, the speed-up the median of the rounds' ratios (see
+        # experiments._common.paired_speedup).
         paired = paired_speedup(
             lambda: jax.block_until_ready(run(truth, road)),
             lambda: solve_ivp_run(car, ts, elevation, rate, rtol, atol),

@@ -83,14 +83,18 @@ def test_script_quick_mode_writes_well_formed_outputs(name, run_script):
 
 
 def test_paired_speedup_times_both_sides_alike(monkeypatch):
-    """Against a fake clock: rounds alternate which side goes first, a fast block's interruption
-    counts in its mean (as one in the slow call counts in its time), and the speed-up is the
-    median of the rounds' ratios."""
+    """Against a fake clock: rounds alternate which side goes first, each block starts with an
+    untimed warm-up call (slow after the other side's block), an interruption inside a timed
+    block counts in its mean (as one in the slow call counts in its time), and the speed-up is
+    the median of the rounds' ratios."""
     from experiments._common import paired_speedup
 
     clock, calls = [0.0], []
-    slow_times = iter([1.0, 1.2, 0.8, 5.0, 1.0])  # round 3 interrupted
-    fast_times = iter([0.01] * 9 + [0.06] + [0.01] * 15)  # round 1's last call interrupted
+    # Per round: the slow side's warm-up, then its timed call (round 3's interrupted).
+    slow_times = iter([9.0, 1.0, 9.0, 1.2, 9.0, 0.8, 9.0, 5.0, 9.0, 1.0])
+    # Per round: a warm-up call, then five timed ones (round 1's last one interrupted).
+    fast_times = iter(([0.5] + [0.01] * 5) + ([0.5] + [0.01] * 4 + [0.06])
+                      + ([0.5] + [0.01] * 5) * 3)  # fmt: skip
 
     def slow():
         calls.append("s")
@@ -101,11 +105,12 @@ def test_paired_speedup_times_both_sides_alike(monkeypatch):
         clock[0] += next(fast_times)
 
     monkeypatch.setattr(time, "perf_counter", lambda: clock[0])
-    out = paired_speedup(fast, slow, pairs=5, inner=5)
-    block = "f" * 5
-    assert "".join(calls) == "s" + block + block + "s" + "s" + block + block + "s" + "s" + block
-    # Ratios 100, 1.2 / 0.02 = 60, 80, 500, 100.
-    assert out["pairs"] == 5
+    out = paired_speedup(fast, slow, pairs=5, inner=5, warmup=1)
+    slow_block, fast_block = "ss", "f" * 6
+    assert "".join(calls) == (slow_block + fast_block + fast_block + slow_block) * 2 + (
+        slow_block + fast_block)
+    # Ratios 100, 1.2 / 0.02 = 60, 80, 500, 100: the warm-up calls count nowhere.
+    assert out["pairs"] == 5 and out["inner"] == 5 and out["warmup"] == 1
     assert out["speedup"] == pytest.approx(100.0)
     assert out["ratio_min"] == pytest.approx(60.0) and out["ratio_max"] == pytest.approx(500.0)
     assert out["fast_s"] == pytest.approx(0.01) and out["slow_s"] == pytest.approx(1.0)
@@ -187,7 +192,7 @@ def test_nonlinear_benchmark_results(run_script):
     assert data["quick"] is True
     (run,) = data["simulation"]["runs"]  # one tolerance in a quick run
     assert run["rtol"] == 1e-6 and run["bgjax_s"] > 0 and run["scipy_s"] > 0
-    # The speed-up is the median of interleaved rounds' ratios: one round in a quick run, whose
+    # The speed-up is the median of alternating rounds' ratios: one round in a quick run, whose
     # ratio is that of the two reported times.
     assert run["timing_rounds"] == 1
     assert run["speedup"] == pytest.approx(run["scipy_s"] / run["bgjax_s"])
