@@ -135,18 +135,19 @@ def jit_if_quick(quick: bool, fn: Callable) -> Callable:
 
 
 def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs: int, *,
-                   inner: int = 5, warmup: int = 1) -> dict:  # fmt: skip
+                   inner: int | None = None, warmup: int = 1) -> dict:  # fmt: skip
     """The speed-up of `fast` over `slow` from alternating blocks of steady-state calls.
 
     Each of `pairs` rounds runs one block per side, in alternating order: `warmup` untimed
-    calls, then timed ones (`inner` back-to-back calls of `fast`, whose single calls are too
-    short to time alone; one call of `slow`). A block's time is the mean of its timed calls, so
-    an interruption costs either side alike, and the warm-up calls absorb what the other
-    side's block left behind (caches, idle threads): each side is timed as it runs in its own
-    loop, the way a user calls it. A round's ratio is slow over fast and the speed-up is the
-    median over rounds. Both blocks of a round see the same machine load, so a load that
-    drifts during the run moves both, where medians taken minutes apart would credit the
-    drift to one side. Both callables must already be compiled and block until done.
+    calls, then timed ones (one call of `slow`; `inner` back-to-back calls of `fast`, by
+    default as many as last about as long as one slow call, at least five, so that both
+    blocks span comparable times). A block's time is the mean of its timed calls, so an
+    interruption costs either side alike, and each side runs in a loop of its own, the way a
+    user calls it (a fast call right after a slow one runs slower than in its own loop: caches,
+    idle threads). A round's ratio is slow over fast and the speed-up is the median over
+    rounds. Both blocks of a round see the same machine load, so a load that drifts during
+    the run moves both, where medians taken minutes apart would credit the drift to one side.
+    Both callables must already be compiled and block until done.
 
     **Returns:** `speedup`, `ratio_min`, `ratio_max`, `fast_s` and `slow_s` (medians over
     rounds of the block times), `ratio_of_medians` (`slow_s / fast_s`, a cross-check),
@@ -163,7 +164,9 @@ def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs
             fn()
         return (time.perf_counter() - t) / n
 
-    n_fast = max(1, inner)
+    if inner is None:  # from one timing of each side
+        inner = min(max(5, round(block(slow, 1) / block(fast, 1))), 1000)
+    n_fast = max(1, int(inner))
     ratios, fast_times, slow_times = [], [], []
     for i in range(max(1, pairs)):
         if i % 2 == 0:

@@ -13,10 +13,11 @@ One run times, on the machine it runs on and in float64:
 
 and reports time per profile (median of several warm repeats, `block_until_ready`), first-call
 and compile time, and each method's error against the exact solution. The single-profile
-speed-up over lsim that the target judges comes from alternating rounds (a block of five bgjax
-runs and one lsim run, each after an untimed warm-up call; the median of the rounds' ratios,
-`experiments._common.paired_speedup`), so that a machine whose load drifts during the run
-moves both sides of each ratio alike; the table's own medians are reported beside it.
+speed-up over lsim that the target judges comes from alternating rounds (one lsim run and a
+block of bgjax runs as long, each after an untimed warm-up call; the median of the rounds'
+ratios, `experiments._common.paired_speedup`), so that a machine whose load drifts during
+the run moves both sides of each ratio alike; the table's own medians are reported beside
+it.
 Results go to
 `benchmark.json` and `benchmark.md` in a new output folder, with a PASS/FAIL column for each of
 the performance targets. The numbers are reported as measured; targets that fail, fail.
@@ -737,8 +738,8 @@ def markdown_table(results: dict) -> str:
         ]
     pair = results["single_vs_lsim_paired"]
     lines += [
-        f"Alternating rounds, one profile: {pair['pairs']} rounds of a block of five bgjax "
-        f"runs and one lsim run, each after an untimed warm-up call: bgjax "
+        f"Alternating rounds, one profile: {pair['pairs']} rounds of one lsim run and a block "
+        f"of {pair['inner']} bgjax runs, each after an untimed warm-up call: bgjax "
         f"{_fmt(1e3 * pair['fast_s'])} ms, lsim {_fmt(1e3 * pair['slow_s'])} ms (medians), "
         f"speed-up "
         f"{_fmt(pair['speedup'])} (median of the rounds' ratios; range "

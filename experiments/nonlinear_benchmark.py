@@ -10,11 +10,11 @@ complex-step differentiation, preloads from the statics), as in the model's test
 `scipy.integrate.solve_ivp` (RK45, the same order and the same `rtol`/`atol`) of the numpy
 model, both fed the same input (the road elevation linear between samples, its rate constant
 per interval), from rest. Time per run after compilation (`block_until_ready`), measured in
-alternating rounds (a block of five bgjax runs and one solve_ivp run, each after an untimed
-warm-up call; `experiments._common.paired_speedup`), so that both sides of each ratio see the
-same machine load; the speed-up is the median of the rounds' ratios, reported with their
-range. Also bgjax's compile time, a batch of parameter
-sets through `jax.vmap`, and each route's error against a tight reference: DOP853 at rtol
+alternating rounds (one solve_ivp run and a block of bgjax runs as long, each after an
+untimed warm-up call; `experiments._common.paired_speedup`), so that both sides of each
+ratio see the same machine load; the speed-up is the median of the rounds' ratios, reported
+with their range. Also bgjax's compile time, a batch of parameter sets through `jax.vmap`,
+and each route's error against a tight reference: DOP853 at rtol
 1e-12 integrated piece by piece between the kerb's corners (where the input is smooth).
 Target of the issue: bgjax ≥ 100× faster than solve_ivp at equal tolerance.
 
@@ -303,7 +303,7 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
         paired = paired_speedup(
             lambda: jax.block_until_ready(run(truth, road)),
             lambda: solve_ivp_run(car, ts, elevation, rate, rtol, atol),
-            pairs=1 if quick else 9, inner=3 if quick else 5,
+            pairs=1 if quick else 9, inner=3 if quick else None,
         )  # fmt: skip
         bgjax_s, scipy_s = paired["fast_s"], paired["slow_s"]
         rows.append(dict(

@@ -115,6 +115,12 @@ def test_paired_speedup_times_both_sides_alike(monkeypatch):
     assert out["ratio_min"] == pytest.approx(60.0) and out["ratio_max"] == pytest.approx(500.0)
     assert out["fast_s"] == pytest.approx(0.01) and out["slow_s"] == pytest.approx(1.0)
     assert out["ratio_of_medians"] == pytest.approx(100.0)
+    # By default the fast block lasts about as long as one slow call (at least five calls).
+    slow_times, fast_times = iter([0.5] * 100), iter([0.01] * 10_000)
+    out = paired_speedup(fast, slow, pairs=3)
+    assert out["inner"] == 50 and out["speedup"] == pytest.approx(50.0)
+    slow_times = iter([0.02] * 100)
+    assert paired_speedup(fast, slow, pairs=1)["inner"] == 5
 
 
 METHODS = ("bgjax_single", "bgjax_batched", "scipy_lsim", "control_forced_response",
