@@ -88,12 +88,7 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
         axis=0,
     )
     inputs = jnp.concatenate([u_start, u_end], axis=-1)
-
-    step_matrix_t = step_matrix.T  # row-vector products, as in `_recursion`
-
-    def step(x, u):
-        r = jnp.concatenate([x, u]) @ step_matrix_t
-        return r[:n], (x, r[n:])
+    step = _step_function(step_matrix, n)
 
     if checkpoint_segment is None:
         return _recursion(step_matrix, inputs, x0, unroll)
@@ -118,6 +113,19 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
     return xs, ys, x_end
 
 
+def _step_function(step_matrix, n):
+    """The scan step `(x_k, w_k) -> (x_{k+1}, (x_k, y_k))` of `[x_{k+1}; y_k] = S [x_k; w_k]`
+    (`n` states), as a row-vector product `z Sᵀ`: under vmap the batch stacks as rows, one
+    plain matrix product per step with no transposes."""
+    step_matrix_t = step_matrix.T
+
+    def step(x, w):
+        r = jnp.concatenate([x, w]) @ step_matrix_t
+        return r[:n], (x, r[n:])
+
+    return step
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
 def _recursion(step_matrix, inputs, x0, unroll):
     """`[x_{k+1}; y_k] = S [x_k; w_k]` for the rows `w_k` of `inputs`: `(x_k, y_k, x_T)`.
@@ -128,16 +136,7 @@ def _recursion(step_matrix, inputs, x0, unroll):
     that linear recursion into a backward scan of `Φᵀ` alone. Differentiating the scan
     directly would instead accumulate `Ṡ`'s cotangent as an outer product inside every
     step, several times the cost of the forward pass."""
-    n = x0.shape[0]
-
-    # Row-vector products (`z Sᵀ`): under vmap the batch stacks as rows, one plain
-    # matrix product per step with no transposes.
-    step_matrix_t = step_matrix.T
-
-    def step(x, w):
-        r = jnp.concatenate([x, w]) @ step_matrix_t
-        return r[:n], (x, r[n:])
-
+    step = _step_function(step_matrix, x0.shape[0])
     x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
     return xs, ys, x_end
 
