@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from helpers import assert_spectra_match
 
 import bgjax
 from bgjax._models._half_car import HalfCar
@@ -108,7 +109,7 @@ def test_the_three_closed_forms_agree():
         np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]]),
     )
     for ev in (np.linalg.eigvals(A), np.linalg.eigvals(Ap)):
-        np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(pencil), rtol=1e-9)
+        assert_spectra_match(ev, pencil, rtol=1e-9)
     # Input-output: equal frequency responses (inputs [F, z0, ż0]; ż0 = jω z0 on a road).
     n_f, n_r = 4, 2
     for w in (0.7, 6.0, 40.0, 300.0):

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from helpers import assert_spectra_match
 
 import bgjax
 from bgjax._models import (
@@ -144,8 +145,7 @@ def test_lagrangian_and_power_variable_forms_agree(name):
     eig_p = np.linalg.eigvals(np.asarray(power[0]))
     structural = np.abs(eig_p) < 1e-8 * np.abs(eig_p).max()
     assert structural.sum() == n_e - n_q
-    np.testing.assert_allclose(np.sort_complex(eig_p[~structural]), np.sort_complex(eig_l),
-                               rtol=1e-9)
+    assert_spectra_match(eig_p[~structural], eig_l, rtol=1e-9)
     for omega_hz in FREQUENCIES_HZ:
         omega = 2 * np.pi * omega_hz
         h_l = combine_road(transfer(*lagrangian, omega), n_f, n_r, omega)
