@@ -441,6 +441,7 @@ def identification_benchmark(quick: bool, progress=print) -> dict:
         t = time.perf_counter()
         res = bgjax.fit(start, run, free=free, rtol=1e-6, atol=1e-8,
                         simulate_options=dict(rtol=rtol, atol=atol),
+                        initial_state="equilibrium",  # a kerb strike from rest
                         progress=lambda n, loss: steps.append(time.perf_counter()))  # fmt: skip
         bgjax_total = time.perf_counter() - t
         # Iterations alone: from the end of the first (compiling) iteration to the last,

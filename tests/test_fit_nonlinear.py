@@ -26,8 +26,10 @@ FREE = {"geometry.r1": (0.2, 0.3), "geometry.r4": (0.33, 0.47), "L": (0.3, 0.6),
         "E": (-0.1, 0.3)}  # fmt: skip
 TRUTH = np.array([AXLE["r1"], AXLE["r4"], *ANCHORS["L"], *ANCHORS["E"]])
 START = np.array([0.23, 0.43, 0.48, 0.40, 0.18, -0.01])
-# The same options for both fits: the second reuses the first one's compiled functions.
-OPTIONS = dict(rtol=1e-8, atol=1e-10, simulate_options=dict(rtol=1e-8, atol=1e-10))
+# The same options for both fits: the second reuses the first one's compiled functions. The
+# kerb strikes start at rest on a flat road: static equilibrium is the known initial state.
+OPTIONS = dict(rtol=1e-8, atol=1e-10, simulate_options=dict(rtol=1e-8, atol=1e-10),
+               initial_state="equilibrium")
 
 
 @pytest.fixture(scope="module")
@@ -93,3 +95,14 @@ def test_a_start_whose_springs_cannot_carry_the_body_is_a_clear_error(kerb_strik
     with pytest.raises(ValueError, match="cannot carry the body"):
         bgjax.fit(start, _run(road, clean), free=FREE,
                   starts=[{"L": (0.52, 0.29), "E": (0.21, 0.29)}], **OPTIONS)
+
+
+def test_a_record_shorter_than_the_default_warm_up_says_what_to_do(kerb_strike):
+    """An unknown initial state (the default) costs the nonlinear-geometry half car the
+    slowest mode's decay time at the start of each run; a 0.8 s kerb strike is shorter."""
+    _, road, clean, start = kerb_strike
+    options = {k: v for k, v in OPTIONS.items() if k != "initial_state"}
+    with pytest.raises(ValueError, match="initial_state='equilibrium'.*shorter warmup"):
+        bgjax.fit(start, _run(road, clean), free=FREE, **options)
+    with pytest.raises(ValueError, match="leaves 0 of its 201 samples"):
+        bgjax.fit(start, _run(road, clean), free=FREE, warmup=1.0, **options)

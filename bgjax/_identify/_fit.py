@@ -6,19 +6,30 @@ Gradients flow through the closed model and the simulation — and, for geometry
 through the suspension's Kinematic Constraint Matrix — so stiffness, damping, link lengths and
 angles are fitted together.
 
-Uncertainty is the Gauss–Newton covariance at the optimum, `s² (JᵀJ)⁻¹` with
-`s² = ‖r‖² / (N − P)` and `J = ∂r/∂p` in physical units; 95 % intervals are `p ± 1.96 σ`.
-Identifiability comes from the singular value decomposition of the Jacobian with respect to
-log-parameters: a (near) zero singular value means the data fix only a combination of the
-parameters, `Π p_i^{v_i}`, not each of them, and that combination is reported instead of
-arbitrary numbers.
+What is assumed about the start of each run:
+
+- by default nothing: for the linear models (`QuarterCar`, `HalfCar`, `FullCar`) each run's
+  initial state is estimated, eliminated exactly at every iteration by variable projection
+  (see `_residuals`); for the nonlinear-geometry half car, whose outputs are not linear in
+  the initial state, the first `warmup` seconds (by default the time the slowest mode of its
+  linearisation takes to decay to 1 %) are left out of the loss instead;
+- `initial_state="equilibrium"`: each run starts in static equilibrium on the road;
+- a given state per run.
+
+Uncertainty is the sandwich covariance at the optimum, by default robust to coloured and
+cross-correlated residuals (Newey–West, see `_uncertainty`), or the classical Gauss–Newton
+`s² (JᵀJ)⁻¹`; 95 % intervals are `p ± 1.96 σ`. Each channel's residual whiteness (lag-1
+autocorrelation, Ljung–Box) is reported. Identifiability comes from the singular value
+decomposition of the Jacobian with respect to log-parameters: a (near) zero singular value
+means the data fix only a combination of the parameters, `Π p_i^{v_i}`, not each of them, and
+that combination is reported instead of arbitrary numbers.
 """
 
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -26,16 +37,27 @@ import numpy as np
 import optimistix as optx
 
 from .._models import NonlinearHalfCar
-from .._simulate import simulate
 from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
 from ._parameters import ParameterSpace
+from ._residuals import (
+    FitProblem,
+    check_simulate_options,
+    evaluate_concrete,
+    forward_mode_adjoint,
+    least_squares_objective,
+    minimiser_loss,
+    residual_blocks,
+)
+from ._uncertainty import covariance as _covariance, whiteness as _whiteness
 
 __all__ = ["FitResult", "IdentifiabilityWarning", "fit"]
 
 _Z95 = 1.959963984540054
-# Per-sample residual of a failed simulation; good fits have O(1/sqrt(n)) per sample.
-_FAILED_RESIDUAL = 10.0
+# Ljung–Box p-value below which a channel's residuals count as not white.
+_WHITENESS_LEVEL = 0.01
+# The nonlinear-geometry half car's default warm-up: the slowest mode decays to this fraction.
+_WARMUP_DECAY = 0.01
 
 
 class IdentifiabilityWarning(UserWarning):
@@ -49,11 +71,22 @@ class FitResult:
     - `model`: the vehicle with the fitted parameters.
     - `labels`, `start`, `estimate`, `std`, `lower`, `upper`: per scalar parameter, the start,
       the estimate, its standard error and the 95 % interval.
-    - `covariance`, `correlation`: Gauss–Newton, in physical units.
-    - `residuals`: the normalised residual vector at the optimum; `loss` = ½‖r‖².
+    - `covariance`, `correlation`: in physical units, by `covariance_method` (`"hac"`:
+      robust to coloured residuals; `"classical"`: white residuals); `classical_std` the
+      white-residual standard errors beside the robust ones.
+    - `residuals`: the normalised residual vector at the optimum (initial states projected
+      out); `loss` = ½‖r‖².
     - `history`: the loss after each iteration; `n_steps`; `converged` and `reason`.
     - `unidentifiable`: the parameter combinations the data cannot separate, as strings such
       as `"r1^1 · r4^-1"` (a product of powers that stays constant along the weak direction).
+    - `initial_states`: per run, the state `x = [q, q̇]` (`state_names`) the fitted model
+      starts from: estimated, given or the static equilibrium (`None` for the nonlinear-geometry
+      half car's equilibrium, which its simulation solves); `initial_state_method` per run
+      (`"estimate"`, `"equilibrium"`, `"given"`); `warmup` per run, the seconds left out of
+      the loss.
+    - `whiteness`: per run, per channel, the residuals' lag-1 autocorrelation and Ljung–Box
+      test (`{"lag1_autocorrelation", "ljung_box_q", "ljung_box_lags", "ljung_box_p"}`).
+    - `channels`, `weights`, `band`: what the loss was made of, per run.
     """
 
     model: object
@@ -73,6 +106,17 @@ class FitResult:
     reason: str
     unidentifiable: list[str] = field(default_factory=list)
     starts_tried: int = 1
+    classical_std: np.ndarray | None = None
+    covariance_method: str = "classical"
+    initial_states: tuple = ()
+    initial_state_method: tuple[str, ...] = ()
+    state_names: tuple[str, ...] = ()
+    warmup: tuple[float, ...] = ()
+    whiteness: tuple[dict, ...] = ()
+    run_names: tuple[str, ...] = ()
+    channels: tuple[tuple[str, ...], ...] = ()
+    weights: dict = field(default_factory=dict)
+    band: tuple[float, float] | None = None
 
     def intervals(
         self, level: float = 0.95, *, simultaneous: bool = False
@@ -129,168 +173,14 @@ def _band_matrix(n, dt, band):
     return keep
 
 
-# simulate() options that the nonlinear-geometry half car's path takes (fit calls it directly,
-# with checks=False, so that invalid trial parameters are failed evaluations, not errors).
-_NONLINEAR_OPTIONS = ("forces", "initial_state", "solver", "rtol", "atol", "max_steps",
-                      "adjoint", "throw")  # fmt: skip
-
-
-def _check_simulate_options(model, options: dict) -> dict:
-    """The simulate options for the model's simulation path, checked. The nonlinear-geometry
-    half car takes [`bgjax.simulate_nonlinear`][]'s options (diffrax only)."""
-    if not isinstance(model, NonlinearHalfCar):
-        return options
-    options = dict(options)
-    method = options.pop("method", "auto")
-    if method not in ("auto", "diffrax"):
-        raise ValueError(f"the nonlinear-geometry half car is simulated with diffrax; "
-                         f"simulate_options method={method!r} does not apply")
-    options.pop("scan", None)  # simulate() ignores it for this model too
-    unknown = sorted(set(options) - set(_NONLINEAR_OPTIONS))
-    if unknown:
-        raise ValueError(f"simulate_options {unknown} do not apply to the nonlinear-geometry "
-                         f"half car; it takes {list(_NONLINEAR_OPTIONS)}")
-    return options
-
-
-def _simulate_channels(vehicle, road, channels, options):
-    """`(outputs, success)` of the named channels over the road.
-
-    The nonlinear-geometry half car is simulated with `checks=False`: a trial point whose
-    parameters are invalid (a non-positive length, a geometry whose springs cannot carry the
-    body) reports `success = False` instead of raising inside the optimiser's loop."""
-    if not isinstance(vehicle, NonlinearHalfCar):
-        res = simulate(vehicle, road, outputs=channels, **options)
-        return res.outputs, res.success
-    res = simulate_nonlinear(vehicle, road, checks=False, **options)
-    rows = np.array([res.output_names.index(c) for c in channels], dtype=int)
-    return res.outputs[:, rows], res.success
-
-
-class _Problem(eqx.Module):
-    """Everything a fit's compiled functions need, as one pytree: arrays (the start vehicle,
-    the reference values, the roads, the measurements, the scales) are traced, the rest is
-    static. The compiled functions are module-level, so a second fit of the same structure
-    (another dataset, other start values) reuses them instead of compiling again."""
-
-    model: object
-    space: ParameterSpace
-    roads: tuple
-    measured: tuple
-    scales: tuple
-    options: dict
-    channels: tuple[tuple[str, ...], ...] = eqx.field(static=True)
-    bands: tuple[tuple[int, ...] | None, ...] = eqx.field(static=True)
-
-
-def _residuals_and_success(theta, problem: _Problem):
-    """The normalised residual vector at θ, and whether every run's simulation succeeded."""
-    vehicle = problem.space.apply(problem.model, problem.space.to_physical(theta))
-    out, success = [], []
-    for road, measured, scale, channels, band in zip(
-        problem.roads, problem.measured, problem.scales, problem.channels, problem.bands
-    ):
-        outputs, ok = _simulate_channels(vehicle, road, channels, problem.options)
-        err = (outputs - measured) * scale[None, :]
-        # A failed simulation (invalid trial parameters, a geometry that cannot assemble
-        # along the record, a solver that gave up) gets a large finite residual: the solver
-        # rejects the step instead of carrying NaN into the next one.
-        failed = ~ok | ~jnp.all(jnp.isfinite(err))
-        err = jnp.where(failed, _FAILED_RESIDUAL, jnp.where(jnp.isfinite(err), err, 0.0))
-        if band is not None:
-            spec = jnp.fft.rfft(err, axis=0)[np.asarray(band)] * np.sqrt(2.0)
-            err = jnp.concatenate([spec.real, spec.imag], axis=0)
-        out.append(err.reshape(-1))
-        success.append(~failed)
-    return jnp.concatenate(out), jnp.all(jnp.stack(success))
-
-
-def _value_and_jacobian(f, theta):
-    """`(f(θ), aux, ∂f/∂θ)` of `f(θ) -> (r, aux)` by forward mode, the primal computed once."""
-
-    def with_value(t):
-        r, aux = f(t)
-        return r, (r, aux)
-
-    jac, (r, aux) = jax.jacfwd(with_value, has_aux=True)(theta)
-    return r, aux, jac
-
-
-@eqx.filter_jit
-def _evaluate(problem: _Problem, theta, with_jacobian: bool):
-    """`(r, success, J)` at θ (`J = ∂r/∂θ` by forward mode, or `None`): the one compiled
-    function that holds the simulation in a least-squares fit."""
-    if not with_jacobian:
-        r, success = _residuals_and_success(theta, problem)
-        return r, success, None
-    return _value_and_jacobian(lambda t: _residuals_and_success(t, problem), theta)
-
-
-def _evaluate_concrete(problem: _Problem, theta, with_jacobian: bool):
-    """[`_evaluate`][] on host (numpy) copies of the arrays: the solver's callback and the
-    direct calls then present the same types (no weak types) and share one compilation."""
-    dynamic, static = eqx.partition(problem, eqx.is_array)
-    dynamic = jax.tree.map(np.asarray, dynamic)
-    return _evaluate(eqx.combine(dynamic, static), np.asarray(theta), with_jacobian)
-
-
-def _n_residuals(problem: _Problem) -> int:
-    n = 0
-    for measured, channels, band in zip(problem.measured, problem.channels, problem.bands):
-        n += len(channels) * (measured.shape[0] if band is None else 2 * len(band))
-    return n
-
-
-def _least_squares_residuals(problem: _Problem):
-    """`r(θ)` for the least-squares solvers, with a JVP that materialises `J = ∂r/∂θ` once per
-    evaluation.
-
-    Least-squares solvers linearise the residuals (`jax.linearize`) and apply the
-    linearisation several times per step (the Jacobian's columns, the predicted reduction);
-    through a simulation's while loop each application would re-run the simulation. With this
-    rule the linearisation is the matrix `J`: one simulation with its tangents per evaluation,
-    and `J t` after that. The evaluation itself is a host callback into [`_evaluate`][], so
-    the simulation is compiled once, outside the solver's step, instead of once more inside
-    it (that halves a fit's compile time)."""
-    dynamic, static = eqx.partition(problem, eqx.is_array)
-    n_res = _n_residuals(problem)
-
-    def call(theta, with_jacobian):
-        def host(dynamic, theta):
-            # JAX runs callbacks with the CPU as default device; the caller's (unset) default
-            # restores the same compiled function, on the same backend, as the direct calls.
-            with jax.default_device(None):
-                r, success, jac = _evaluate_concrete(eqx.combine(dynamic, static), theta,
-                                                     with_jacobian)  # fmt: skip
-            return (r, success) if jac is None else (r, success, jac)
-
-        shapes = (jax.ShapeDtypeStruct((n_res,), theta.dtype), jax.ShapeDtypeStruct((), bool))
-        if with_jacobian:
-            shapes += (jax.ShapeDtypeStruct((n_res, theta.shape[0]), theta.dtype),)
-        return jax.pure_callback(host, shapes, dynamic, theta, vmap_method="sequential")
-
-    @jax.custom_jvp
-    def residuals(theta):
-        return call(theta, False)[0]
-
-    @residuals.defjvp
-    def residuals_jvp(primals, tangents):
-        (theta,), (t,) = primals, tangents
-        r, _, jac = call(theta, True)
-        return r, jac @ t
-
-    return residuals
-
-
-def _objective(solver, problem: _Problem):
+def _objective(solver, problem: FitProblem):
     """The function the optimistix solver sees, `fn(θ, args) -> (value, None)`: the
     residuals for a least-squares solver, ½‖r‖² for a minimiser (reverse mode through the
     simulation, traced in the minimiser's step)."""
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
-        residuals = _least_squares_residuals(problem)
+        residuals = least_squares_objective(problem)
         return lambda theta, args: (residuals(theta), None)
-    return lambda theta, args: (
-        0.5 * jnp.sum(_residuals_and_success(theta, problem)[0] ** 2), None)
+    return lambda theta, args: (minimiser_loss(theta, problem), None)
 
 
 def _check_modules(tree) -> None:
@@ -313,8 +203,11 @@ def fit(
     runs: RideRun | Sequence[RideRun],
     *,
     free: Sequence[str] | Mapping[str, tuple[float, float] | None],
+    initial_state="estimate",
+    warmup: float | Sequence[float] | None = None,
     weights: Mapping[str, float] | None = None,
     band: tuple[float, float] | None = None,
+    covariance: str = "hac",
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser | None = None,
     starts: Sequence[Mapping[str, object]] | None = None,
     n_starts: int = 1,
@@ -332,12 +225,26 @@ def fit(
     **Arguments:**
 
     - `model`: the vehicle with the start values of its parameters (`QuarterCar`, `HalfCar`,
-      `FullCar`, geometry modules included).
+      `FullCar`, geometry modules included, or `NonlinearHalfCar`).
     - `runs`: one or more [`bgjax.RideRun`][]s; all are fitted at once.
     - `free`: parameter paths (`"k_s"`, `"alpha"`, `"suspensions[0].geometry.r4"`), or a
       mapping path → `(lo, hi)` bounds (or `None`). Positive parameters are fitted in log space.
+    - `initial_state`: what each run starts from. `"estimate"` (default): unknown, one state
+      per run; the linear models eliminate it exactly at every iteration (variable projection)
+      and report it, the nonlinear-geometry half car leaves a `warmup` out of the loss
+      instead. `"equilibrium"`: static equilibrium on the road at `t = 0` (a run that begins
+      at rest on a flat road). An array `x0 = [q, q̇]`: given, for every run; or a sequence
+      with one of these per run.
+    - `warmup`: seconds at the start of each run (one value, or one per run) left out of the
+      loss. Default: none, except for the nonlinear-geometry half car with
+      `initial_state="estimate"`, where it is the time its linearisation's slowest mode
+      takes to decay to 1 %.
     - `weights`: optional per-channel weight on top of the normalisation by the channel's RMS.
     - `band`: optional `(f_lo, f_hi)` [Hz]: fit the residual spectrum in this band only.
+    - `covariance`: `"hac"` (default): intervals robust to coloured and cross-correlated
+      residuals (a sandwich with a Newey–West long-run covariance, bandwidth from the data;
+      per frequency bin for band-limited fits); `"classical"`: `s² (JᵀJ)⁻¹`, right only for
+      white residuals.
     - `solver`: an optimistix least-squares solver (default `LevenbergMarquardt`), or a
       minimiser such as `optx.OptaxMinimiser(optax.adam(...), ...)` or `optx.BFGS` for larger
       parameter vectors (it minimises ½‖r‖²).
@@ -350,37 +257,59 @@ def fit(
     - `simulate_options`: passed to [`bgjax.simulate`][] (e.g. `method="diffrax"`).
     - `progress`: optional callable `(step, loss)` called after each iteration.
 
-    **Returns:** a [`bgjax.FitResult`][]; an [`IdentifiabilityWarning`][] is issued when the
-    data fix only combinations of the free parameters.
+    **Returns:** a [`bgjax.FitResult`][]. An [`IdentifiabilityWarning`][] is issued when the
+    data fix only combinations of the free parameters (also when a run is too short to tell
+    its initial transient from the parameters), and a `UserWarning` when classical intervals
+    rest on residuals that are not white.
     """
     runs = _check_runs(model, runs)
     space = ParameterSpace(model, free)
     weights = dict(weights or {})
     options = dict(simulate_options or {})
     options["throw"] = False
-    # Least squares builds forward-mode Jacobians; diffrax's default adjoint is reverse-only.
-    options.setdefault("adjoint", diffrax.ForwardMode())
-    options = _check_simulate_options(model, options)
+    options = forward_mode_adjoint(check_simulate_options(model, options))
+    if covariance not in ("hac", "classical"):
+        raise ValueError(f"covariance must be 'hac' or 'classical', got {covariance!r}")
+    methods, given = _initial_state_spec(model, runs, initial_state)
+    warmups = _warmups(model, runs, warmup, methods)
+    skips = []
+    for r, w in zip(runs, warmups):
+        n_t = r.measured.shape[0]
+        skip = int(math.ceil(w / float(r.ts[1] - r.ts[0]) - 1e-9))
+        if n_t - skip < 10:
+            why = ("" if warmup is not None else " (the nonlinear-geometry half car's default "
+                   "with initial_state='estimate': the time its slowest mode takes to decay "
+                   "to 1 %)")
+            raise ValueError(
+                f"run {r.name!r} lasts {n_t * float(r.ts[1] - r.ts[0]):g} s, and a warm-up of "
+                f"{w:g} s{why} leaves {max(n_t - skip, 0)} of its {n_t} samples in the loss. "
+                "Pass initial_state='equilibrium' if the run starts at rest on the road, or a "
+                "shorter warmup.")
+        skips.append(skip)
 
-    # Per-channel scale (RMS of the measurement) and weight, fixed before fitting.
+    # Per-channel scale (RMS of the measurement after the warm-up) and weight.
     scales = []
-    for r in runs:
-        rms = np.sqrt(np.mean(np.asarray(r.measured) ** 2, axis=0))
+    for r, skip in zip(runs, skips):
+        used = np.asarray(r.measured)[skip:]
+        rms = np.sqrt(np.mean(used**2, axis=0))
         if np.any(rms == 0):
             zero = [c for c, v in zip(r.channels, rms) if v == 0]
             raise ValueError(f"run {r.name!r}: channels {zero} are identically zero")
         w = np.array([weights.get(c, 1.0) for c in r.channels])
-        n = r.measured.shape[0]
-        scales.append(jnp.asarray(w / (rms * np.sqrt(n))))
+        scales.append(jnp.asarray(w / (rms * np.sqrt(used.shape[0]))))
     bands = [None] * len(runs)
     if band is not None:
-        bands = [tuple(int(i) for i in _band_matrix(r.measured.shape[0],
+        bands = [tuple(int(i) for i in _band_matrix(r.measured.shape[0] - skip,
                                                     float(r.ts[1] - r.ts[0]), band))
-                 for r in runs]  # fmt: skip
-    problem = _Problem(
+                 for r, skip in zip(runs, skips)]  # fmt: skip
+    problem = FitProblem(
         model=model, space=space, roads=tuple(r.road for r in runs),
-        measured=tuple(r.measured for r in runs), scales=tuple(scales), options=options,
+        measured=tuple(r.measured for r in runs), scales=tuple(scales),
+        initial_states=tuple(given), options=options,
         channels=tuple(r.channels for r in runs), bands=tuple(bands),
+        estimate_initial=tuple(m == "estimate" and not isinstance(model, NonlinearHalfCar)
+                               for m in methods),
+        skips=tuple(skips),
     )  # fmt: skip
 
     if solver is None:
@@ -419,41 +348,51 @@ def fit(
         losses = np.where(np.isfinite(losses), losses, np.inf)
         best = theta_starts[int(np.argmin(losses))]
 
-    theta, history, n_steps, converged, reason, r, jac_theta = _iterate(
+    theta, history, n_steps, converged, reason, final = _iterate(
         solver, problem, best, max_steps, progress,
         lambda theta: _start_failure(model, space, runs, options, theta),
     )
     p_hat, dp_dtheta = (np.asarray(x) for x in _physical(space, theta))
-    r = np.asarray(r)
+    r = np.asarray(final.residuals)
     # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
-    jac = np.asarray(jac_theta) / dp_dtheta
-    n_res, n_par = jac.shape
-    dof = max(n_res - n_par, 1)
-    s2 = float(r @ r) / dof
-    # Scale columns to log-parameters for a well-conditioned SVD (and the identifiability test).
-    scale = np.where(p_hat != 0, np.abs(p_hat), 1.0)
-    j_scaled = jac * scale
-    u_, sv, vt = np.linalg.svd(j_scaled, full_matrices=False)
-    weak = sv < identifiability_threshold * sv[0]
-    inv_sv2 = np.where(weak, 0.0, 1.0 / np.where(sv > 0, sv, 1.0) ** 2)
-    cov_scaled = (vt.T * inv_sv2) @ vt * s2
-    cov = cov_scaled * np.outer(scale, scale)
-    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    jac = np.asarray(final.jacobian) / dp_dtheta
+    ranks = [int(k) for k in final.state_ranks]
+    cov = _covariance(jac, r, p_hat, residual_blocks(problem), method=covariance,
+                      n_nuisance=sum(ranks), threshold=identifiability_threshold)
     labels = space.labels
-    unidentifiable = [_combination(vt[i], labels) for i in np.nonzero(weak)[0]]
+    std = cov.std
+    unidentifiable = [_combination(cov.vt[i], labels) for i in np.nonzero(cov.weak)[0]]
     if unidentifiable:
-        # Parameters in a weak direction have no finite standard error.
-        for i in np.nonzero(weak)[0]:
-            std = np.where(np.abs(vt[i]) > 1e-3, np.inf, std)
-        warnings.warn(
-            "the data cannot separate these parameters; only the combination(s) "
-            f"{unidentifiable} are identified. Fix all but one of them, or add data that "
-            "excites them differently.",
-            IdentifiabilityWarning,
-            stacklevel=2,
-        )
+        message = ("the data cannot separate these parameters; only the combination(s) "
+                   f"{unidentifiable} are identified. Fix all but one of them, or add data "
+                   "that excites them differently.")
+        if any(problem.estimate_initial):
+            raw = np.asarray(final.raw_jacobian) / dp_dtheta * np.where(p_hat != 0,
+                                                                        np.abs(p_hat), 1.0)
+            sv = np.linalg.svd(raw, compute_uv=False)
+            if np.sum(sv < identifiability_threshold * sv[0]) < len(unidentifiable):
+                message = ("the runs are too short to separate the initial transient from "
+                           f"the parameters: with the initial states estimated, only "
+                           f"{unidentifiable} are identified. Give longer runs, or pass "
+                           "initial_state='equilibrium' if the runs start at rest on the "
+                           "road.")
+        warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(std, std)
+        corr = cov.matrix / np.outer(std, std)
+
+    white = []
+    for run, err, skip in zip(runs, final.errors, skips):
+        err = np.asarray(err)[skip:]
+        white.append({c: _whiteness(err[:, j]) for j, c in enumerate(run.channels)})
+    coloured = sorted({f"{run.name}:{c}" for run, w in zip(runs, white)
+                       for c, v in w.items() if v["ljung_box_p"] < _WHITENESS_LEVEL})
+    if covariance == "classical" and coloured:
+        warnings.warn(
+            f"classical intervals assume white residuals, but the residuals of {coloured} are "
+            f"not white (Ljung–Box p < {_WHITENESS_LEVEL}); the intervals are likely too "
+            "narrow. Use covariance='hac'.", UserWarning, stacklevel=2)
+    starts_out = tuple(None if isinstance(model, NonlinearHalfCar) and given[i] is None
+                       else np.asarray(x) for i, x in enumerate(final.initial_states))
     model_hat = _apply(space, model, jnp.asarray(p_hat))
     return FitResult(
         model=model_hat,
@@ -463,7 +402,7 @@ def fit(
         std=std,
         lower=p_hat - _Z95 * std,
         upper=p_hat + _Z95 * std,
-        covariance=cov,
+        covariance=cov.matrix,
         correlation=corr,
         residuals=r,
         loss=0.5 * float(r @ r),
@@ -473,7 +412,85 @@ def fit(
         reason=reason,
         unidentifiable=unidentifiable,
         starts_tried=int(theta_starts.shape[0]),
+        classical_std=cov.classical_std,
+        covariance_method=covariance,
+        initial_states=starts_out,
+        initial_state_method=tuple(
+            "estimate (warm-up left out)" if m == "estimate" and not e else m
+            for m, e in zip(methods, problem.estimate_initial)),
+        state_names=_state_names(model),
+        warmup=tuple(float(w) for w in warmups),
+        whiteness=tuple(white),
+        run_names=tuple(r.name for r in runs),
+        channels=tuple(r.channels for r in runs),
+        weights={c: float(weights.get(c, 1.0)) for r in runs for c in r.channels},
+        band=None if band is None else (float(band[0]), float(band[1])),
     )
+
+
+def _state_names(model) -> tuple[str, ...]:
+    if isinstance(model, NonlinearHalfCar):
+        coordinates = ("heave", "roll", "wheel_1", "wheel_2")
+    else:
+        coordinates = eqx.filter_eval_shape(lambda m: m.linear_model(), model).coordinates
+    return tuple(coordinates) + tuple(f"{q}_dot" for q in coordinates)
+
+
+def _initial_state_spec(model, runs, initial_state):
+    """Per run, `(method, given x0 or None)` from `fit`'s `initial_state` argument."""
+    names = _state_names(model)
+    n = len(names)
+
+    def one(spec, run):
+        if isinstance(spec, str):
+            if spec not in ("estimate", "equilibrium"):
+                raise ValueError(f"initial_state must be 'estimate', 'equilibrium' or a state "
+                                 f"array, got {spec!r}")
+            return spec, None
+        x0 = np.asarray(spec, dtype=float)
+        if x0.shape != (n,):
+            raise ValueError(f"run {run.name!r}: a given initial state must have shape ({n},), "
+                             f"the states {names}; got shape {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"run {run.name!r}: the given initial state is not finite")
+        return "given", jnp.asarray(x0)
+
+    per_run = isinstance(initial_state, list | tuple) and len(initial_state) == len(runs) and (
+        all(isinstance(s, str) or np.ndim(s) == 1 for s in initial_state))
+    if isinstance(initial_state, np.ndarray | jax.Array) and np.ndim(initial_state) == 2:
+        per_run = True
+    specs = list(initial_state) if per_run else [initial_state] * len(runs)
+    if len(specs) != len(runs):
+        raise ValueError(f"initial_state has {len(specs)} entries for {len(runs)} runs")
+    out = [one(s, r) for s, r in zip(specs, runs)]
+    return [m for m, _ in out], [g for _, g in out]
+
+
+def _warmups(model, runs, warmup, methods) -> list[float]:
+    """Per run, the seconds left out of the loss."""
+    if warmup is None:
+        if isinstance(model, NonlinearHalfCar) and "estimate" in methods:
+            default = _decay_time(model)
+            return [default if m == "estimate" else 0.0 for m in methods]
+        return [0.0] * len(runs)
+    values = list(warmup) if isinstance(warmup, list | tuple | np.ndarray) else (
+        [warmup] * len(runs))
+    if len(values) != len(runs):
+        raise ValueError(f"warmup has {len(values)} values for {len(runs)} runs")
+    values = [float(v) for v in values]
+    if any(not (math.isfinite(v) and v >= 0) for v in values):
+        raise ValueError(f"warmup must be non-negative seconds, got {values}")
+    return values
+
+
+def _decay_time(model: NonlinearHalfCar) -> float:
+    """Seconds for the slowest mode of the model's linearisation to decay to 1 %."""
+    a, _ = model.tangent_state_space()
+    rate = float(np.min(-np.linalg.eigvals(np.asarray(a)).real))
+    if not rate > 0:
+        raise ValueError("the start model's linearisation is not damped (an eigenvalue with "
+                         "non-negative real part): give warmup explicitly")
+    return math.log(1.0 / _WARMUP_DECAY) / rate
 
 
 def _with_values(model, space, values: Mapping[str, object]):
@@ -542,7 +559,7 @@ def _error_message(error: Exception) -> str:
 
 
 @eqx.filter_jit
-def _solve_starts(solver, problem: _Problem, theta_starts, max_steps):
+def _solve_starts(solver, problem: FitProblem, theta_starts, max_steps):
     """Every start solved at once (`vmap`): the final loss of each."""
     fn = _objective(solver, problem)
 
@@ -585,7 +602,7 @@ def _structs(fn, theta):
 
 
 @eqx.filter_jit
-def _init(solver, problem: _Problem, theta):
+def _init(solver, problem: FitProblem, theta):
     """The solver's state at θ."""
     fn = _objective(solver, problem)
     f_struct, aux_struct = _structs(fn, theta)
@@ -600,11 +617,11 @@ def _loss_of(theta, state, problem):
         return 0.5 * jnp.sum(info.residual**2)
     if hasattr(info, "f"):
         return info.f
-    return 0.5 * jnp.sum(_residuals_and_success(theta, problem)[0] ** 2)
+    return minimiser_loss(theta, problem)
 
 
 @eqx.filter_jit
-def _step(solver, problem: _Problem, theta, state):
+def _step(solver, problem: FitProblem, theta, state):
     fn = _objective(solver, problem)
     theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
     done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
@@ -613,7 +630,7 @@ def _step(solver, problem: _Problem, theta, state):
 
 
 @eqx.filter_jit
-def _finish(solver, problem: _Problem, theta, state, result):
+def _finish(solver, problem: FitProblem, theta, state, result):
     fn = _objective(solver, problem)
     return solver.postprocess(fn, theta, None, None, _OPTIONS, state, _TAGS, result)[0]
 
@@ -621,15 +638,16 @@ def _finish(solver, problem: _Problem, theta, state, result):
 def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     """Step the solver by hand, recording the loss after each iteration (a Python loop over
     iterations, each one compiled once). A start whose simulation fails raises
-    `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, r, J)`."""
+    `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, evaluation)`,
+    the last the residuals and Jacobian at the optimum."""
     theta = theta0
     # Residuals and Jacobian at the start (the same compiled function gives the covariance's
     # Jacobian at the optimum).
-    r, success, _ = _evaluate_concrete(problem, theta, True)
-    if not bool(success):
+    first = evaluate_concrete(problem, theta, True)
+    if not bool(first.success):
         raise ValueError(start_failure(theta))
     state = _init(solver, problem, theta)
-    history = [0.5 * float(np.sum(np.asarray(r) ** 2))]
+    history = [0.5 * float(np.sum(np.asarray(first.residuals) ** 2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     result = optx.RESULTS.successful
     for n in range(1, max_steps + 1):
@@ -646,8 +664,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
                 result)
             break
     theta = _finish(solver, problem, theta, state, result)
-    r, _, jac = _evaluate_concrete(problem, theta, True)
-    return theta, history, n, bool(converged), reason, r, jac
+    return theta, history, n, bool(converged), reason, evaluate_concrete(problem, theta, True)
 
 
 def _combination(v: np.ndarray, labels: Sequence[str]) -> str:
