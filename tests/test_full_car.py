@@ -148,7 +148,10 @@ def test_power_variable_form_has_one_warp_eigenvalue_at_zero():
 
 def test_rigid_tyres_and_symmetry_decouple_roll():
     """Rigid tyres, left-right symmetry: body modes of a 3-DOF body on the corner springs."""
-    p = {**SYMMETRIC, "k_t": 1e11}
+    # Tyres 3e5 times stiffer than the springs: rigid to 2e-6 in frequency. Not stiffer: the
+    # rounding of eigh grows with |K| and shows as coupling in the mode shapes (at 1e11 up to
+    # 1.5e-10 with some BLAS kernels, a few times below the 1e-9 checked below; here 3e-11).
+    p = {**SYMMETRIC, "k_t": 1e10}
     (mass, _, _), _, modes = analyse(FullCar(**p))
     x, y = corners(p)
     k = per_corner(p, "k_s")

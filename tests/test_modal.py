@@ -165,7 +165,8 @@ def test_full_car_gradients_match_finite_differences():
 def test_gradients_finite_at_a_perfectly_symmetric_car():
     """a = b, t_f = t_r, equal corners, I_yy = m_s a², I_xx = m_s (t/2)²: heave, pitch and
     roll become three identical quarter cars, so body and wheel-hop frequencies are each
-    exactly triple. jnp.linalg.eigh's own derivative is not finite here; ours is, and the
+    exactly triple. jnp.linalg.eigh's own derivative is not finite here (or, where rounding
+    splits a repeated eigenvalue, as large as one over the rounding); ours is finite, and the
     sum over each repeated group (the part that is differentiable) matches finite
     differences."""
     m_s, half_length, half_track = 1400.0, 1.3, 0.79
@@ -197,7 +198,12 @@ def test_gradients_finite_at_a_perfectly_symmetric_car():
         return jnp.sum(jnp.linalg.eigh(scale[:, None] * stiffness * scale[None, :])[1] ** 3)
 
     naive_grads = jax.jit(jax.grad(naive))(params)
-    assert not all(np.all(np.isfinite(v)) for v in naive_grads.values())
+    # Its rule divides by the gaps eigh leaves within each repeated group: zero where the
+    # eigenvalues come out equal bit for bit (inf, then NaN), a few ulps where rounding splits
+    # them (derivatives near 1e12). Which one depends on the CPU's rounding; either way no
+    # derivative (1 % away from this symmetry the same gradient stays below 100).
+    assert not all(np.all(np.isfinite(v)) and np.all(np.abs(v) < 1e6)
+                   for v in naive_grads.values())
 
     numpy_params = {k: np.asarray(v) for k, v in params.items()}
 

@@ -159,7 +159,12 @@ def test_output_selection():
     full = simulate(car, road)
     some = simulate(car, road, outputs=["tyre_load"])
     assert some.output_names == ("tyre_load",)
-    np.testing.assert_array_equal(some["tyre_load"], full["tyre_load"])
+    # The same channel, but from a step matrix with fewer output rows: XLA may vectorise and
+    # fuse the products differently (it does here at its default optimisation level, above the
+    # suite's level 0), so the last bits can differ. Equal to a few ulps of the channel's scale.
+    tyre_load = np.asarray(full["tyre_load"])
+    np.testing.assert_allclose(some["tyre_load"], tyre_load, rtol=1e-13,
+                               atol=1e-13 * np.max(np.abs(tyre_load)))
     with pytest.raises(ValueError, match="unknown output channels"):
         simulate(car, road, outputs=["roll_rate"])
 
