@@ -166,3 +166,106 @@ def test_explicit_starts_are_used_and_the_best_is_kept():
     np.testing.assert_allclose(res.estimate, [QC["k_s"], QC["b_s"]], rtol=0.01)
     with pytest.raises(ValueError, match="not free parameters"):
         fit(car, run, free=["k_s"], starts=[{"b_s": 1.0}])
+
+
+def raised_road_run(seed=0, offset=0.02, channels=("sprung_acceleration",
+                                                   "suspension_deflection"),
+                    initial_state=None, length=60.0):  # fmt: skip
+    """A quarter-car run logged as a car meets the road: the state is `initial_state`
+    (default zero, the static equilibrium on a road at height 0) while the road starts
+    `offset` up. Returns the run and the true initial state."""
+    road = bgjax.iso8608_profile(jax.random.key(seed), length=length, spacing=0.05,
+                                 road_class="C")  # fmt: skip
+    inputs = bgjax.wheel_inputs(road, 10.0, layout="quarter_car")
+    inputs = eqx.tree_at(lambda i: i.elevation, inputs, inputs.elevation + offset)
+    x0 = jnp.zeros(4) if initial_state is None else jnp.asarray(initial_state)
+    sim = np.asarray(bgjax.simulate(bgjax.QuarterCar(**QC), inputs, outputs=channels,
+                                    initial_state=x0).outputs)  # fmt: skip
+    rng = np.random.default_rng(seed)
+    meas = sim + 0.05 * sim.std(axis=0) * rng.normal(size=sim.shape)
+    units = tuple("m" if c.startswith("suspension") else "m/s^2" for c in channels)
+    return RideRun(inputs, jnp.asarray(meas), tuple(channels), units, name=f"raised{seed}"), x0
+
+
+def test_a_run_that_starts_off_equilibrium_is_fitted_with_its_initial_state():
+    """Acceptance (issue: runs as they are logged): the default estimates the initial state,
+    recovers the parameters as well as from an equilibrium start, and reports the state; the
+    old assumption (equilibrium) is confidently wrong on the same data, and its classical
+    intervals come with a warning that the residuals are not white."""
+    run, x0 = raised_road_run()
+    start = bgjax.QuarterCar(**dict(QC, k_s=14000.0, b_s=2100.0))
+    truth = np.array([QC["k_s"], QC["b_s"]])
+    res = fit(start, run, free=["k_s", "b_s"])
+    assert res.converged, res.reason
+    assert res.initial_state_method == ("estimate",)
+    assert res.covariance_method == "hac"
+    np.testing.assert_allclose(res.estimate, truth, rtol=0.005)
+    assert np.all(np.abs(res.estimate - truth) < 3 * res.std)
+    # The state the car was in, not the equilibrium 2 cm up: positions to 0.2 mm.
+    assert res.state_names == ("sprung_heave", "unsprung_heave", "sprung_heave_dot",
+                               "unsprung_heave_dot")
+    np.testing.assert_allclose(res.initial_states[0][:2], x0[:2], atol=2e-4)
+    road_start = float(run.road.elevation[0, 0])  # the equilibrium's body and wheel heights
+    assert road_start > 0.005
+    # The residuals left are white.
+    for channel in run.channels:
+        assert res.whiteness[0][channel]["ljung_box_p"] > 0.01
+
+    with pytest.warns(UserWarning, match="not white"):
+        old = fit(start, run, free=["k_s", "b_s"], initial_state="equilibrium",
+                  covariance="classical")
+    z_old = np.abs(old.estimate - truth) / old.std
+    assert np.max(z_old) > 2.5, z_old
+    assert np.max(np.abs(old.estimate / truth - 1)) > 3 * np.max(np.abs(res.estimate / truth - 1))
+    np.testing.assert_allclose(old.initial_states[0], [road_start, road_start, 0, 0], rtol=1e-12)
+
+
+def test_multi_run_fits_estimate_one_initial_state_per_run_or_take_them_given():
+    moving = np.array([0.0, 0.0, 0.15, -0.3])  # body and wheel already moving at t = 0
+    run_a, x0_a = raised_road_run(seed=1)
+    run_b, x0_b = raised_road_run(seed=2, offset=-0.01, initial_state=moving)
+    start = bgjax.QuarterCar(**dict(QC, k_s=16000.0, b_s=1800.0))
+    res = fit(start, [run_a, run_b], free=["k_s", "b_s"])
+    np.testing.assert_allclose(res.estimate, [QC["k_s"], QC["b_s"]], rtol=0.005)
+    assert len(res.initial_states) == 2
+    np.testing.assert_allclose(res.initial_states[0][:2], x0_a[:2], atol=2e-4)
+    np.testing.assert_allclose(res.initial_states[1][:2], x0_b[:2], atol=2e-4)
+    np.testing.assert_allclose(res.initial_states[1][2:], x0_b[2:], atol=0.02)
+    # Given per run (one may still be estimated): used as given, and reported.
+    mixed = fit(start, [run_a, run_b], free=["k_s", "b_s"], initial_state=[x0_a, "estimate"])
+    assert mixed.initial_state_method == ("given", "estimate")
+    np.testing.assert_array_equal(mixed.initial_states[0], np.asarray(x0_a))
+    np.testing.assert_allclose(mixed.estimate, res.estimate, rtol=2e-3)
+
+
+def test_bad_initial_states_are_clear_errors():
+    run, _ = raised_road_run(length=20.0)
+    car = bgjax.QuarterCar(**QC)
+    with pytest.raises(ValueError, match="'estimate', 'equilibrium' or a state array"):
+        fit(car, run, free=["k_s"], initial_state="rest")
+    with pytest.raises(ValueError, match=r"shape \(4,\), the states \('sprung_heave'"):
+        fit(car, run, free=["k_s"], initial_state=np.zeros(3))
+    with pytest.raises(ValueError, match="not finite"):
+        fit(car, run, free=["k_s"], initial_state=[0.0, np.nan, 0.0, 0.0])
+    with pytest.raises(ValueError, match="warmup must be non-negative"):
+        fit(car, run, free=["k_s"], warmup=-1.0)
+    with pytest.raises(ValueError, match="'hac' or 'classical'"):
+        fit(car, run, free=["k_s"], covariance="sandwich")
+    with pytest.raises(ValueError, match="fit.*initial_state=.*not in simulate_options"):
+        fit(car, run, free=["k_s"], simulate_options={"initial_state": np.zeros(4)})
+
+
+def test_a_run_too_short_to_separate_its_transient_is_flagged():
+    """50 ms of suspension travel alone: with the initial state unknown the stiffness is
+    barely determined (the free response absorbs what the data hold), and the fit says so."""
+    run, x0 = raised_road_run(channels=("suspension_deflection",))
+    short = RideRun(
+        bgjax.WheelInputs(ts=run.ts[:11], elevation=run.road.elevation[:11],
+                          elevation_rate=run.road.elevation_rate[:11], jump_ts=jnp.zeros(0),
+                          wheel_names=run.road.wheel_names),
+        run.measured[:11], run.channels, run.units)  # fmt: skip
+    car = bgjax.QuarterCar(**dict(QC, k_s=18000.0))
+    with pytest.warns(IdentifiabilityWarning, match="too short to separate the initial"):
+        fit(car, short, free=["k_s", "b_s"], max_steps=20)
+    known = fit(car, short, free=["k_s", "b_s"], max_steps=20, initial_state=x0)
+    assert np.all(np.isfinite(known.std))

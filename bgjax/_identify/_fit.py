@@ -58,6 +58,9 @@ _Z95 = 1.959963984540054
 _WHITENESS_LEVEL = 0.01
 # The nonlinear-geometry half car's default warm-up: the slowest mode decays to this fraction.
 _WARMUP_DECAY = 0.01
+# Standard errors this many times wider with the initial states unknown than known: the run is
+# too short to tell its initial transient from the parameters.
+_TRANSIENT_WIDENING = 10.0
 
 
 class IdentifiabilityWarning(UserWarning):
@@ -277,13 +280,16 @@ def fit(
         n_t = r.measured.shape[0]
         skip = int(math.ceil(w / float(r.ts[1] - r.ts[0]) - 1e-9))
         if n_t - skip < 10:
+            duration = (n_t - 1) * float(r.ts[1] - r.ts[0])
+            if skip == 0:
+                raise ValueError(f"run {r.name!r} has {n_t} samples; a fit needs at least 10")
             why = ("" if warmup is not None else " (the nonlinear-geometry half car's default "
                    "with initial_state='estimate': the time its slowest mode takes to decay "
                    "to 1 %)")
             raise ValueError(
-                f"run {r.name!r} lasts {n_t * float(r.ts[1] - r.ts[0]):g} s, and a warm-up of "
-                f"{w:g} s{why} leaves {max(n_t - skip, 0)} of its {n_t} samples in the loss. "
-                "Pass initial_state='equilibrium' if the run starts at rest on the road, or a "
+                f"run {r.name!r} lasts {duration:g} s, and a warm-up of {w:g} s{why} leaves "
+                f"{max(n_t - skip, 0)} of its {n_t} samples in the loss. Pass "
+                "initial_state='equilibrium' if the run starts at rest on the road, or a "
                 "shorter warmup.")
         skips.append(skip)
 
@@ -362,21 +368,34 @@ def fit(
     labels = space.labels
     std = cov.std
     unidentifiable = [_combination(cov.vt[i], labels) for i in np.nonzero(cov.weak)[0]]
+    confounded = []
+    if any(problem.estimate_initial):
+        # How much wider the intervals are for not knowing the initial states: the same
+        # Gauss–Newton information with and without the projection, per parameter.
+        log_scale = np.where(p_hat != 0, np.abs(p_hat), 1.0)
+        raw = np.asarray(final.raw_jacobian) / dp_dtheta * log_scale
+        projected = jac * log_scale
+        raw_var = np.diag(np.linalg.pinv(raw.T @ raw))
+        proj_var = np.diag(np.linalg.pinv(projected.T @ projected))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            widening = np.sqrt(proj_var / raw_var)
+        confounded = [f"{labels[i]} ({widening[i]:.0f}×)" for i in range(len(labels))
+                      if not np.isfinite(std[i]) or widening[i] > _TRANSIENT_WIDENING]
     if unidentifiable:
         message = ("the data cannot separate these parameters; only the combination(s) "
                    f"{unidentifiable} are identified. Fix all but one of them, or add data "
                    "that excites them differently.")
-        if any(problem.estimate_initial):
-            raw = np.asarray(final.raw_jacobian) / dp_dtheta * np.where(p_hat != 0,
-                                                                        np.abs(p_hat), 1.0)
-            sv = np.linalg.svd(raw, compute_uv=False)
-            if np.sum(sv < identifiability_threshold * sv[0]) < len(unidentifiable):
-                message = ("the runs are too short to separate the initial transient from "
-                           f"the parameters: with the initial states estimated, only "
-                           f"{unidentifiable} are identified. Give longer runs, or pass "
-                           "initial_state='equilibrium' if the runs start at rest on the "
-                           "road.")
+        if confounded:
+            message += (" With the initial states estimated, the runs may be too short to "
+                        "separate the initial transient from the parameters.")
         warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
+    elif confounded:
+        warnings.warn(
+            "the runs are too short to separate the initial transient from the parameters: "
+            "with the initial states unknown, the standard errors of "
+            f"{confounded} are more than {_TRANSIENT_WIDENING:g} times those with known "
+            "initial states. Give longer runs, or pass initial_state='equilibrium' (or the "
+            "states) if they are known.", IdentifiabilityWarning, stacklevel=2)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov.matrix / np.outer(std, std)
 
@@ -430,7 +449,7 @@ def fit(
 
 def _state_names(model) -> tuple[str, ...]:
     if isinstance(model, NonlinearHalfCar):
-        coordinates = ("heave", "roll", "wheel_1", "wheel_2")
+        coordinates = model.coordinates
     else:
         coordinates = eqx.filter_eval_shape(lambda m: m.linear_model(), model).coordinates
     return tuple(coordinates) + tuple(f"{q}_dot" for q in coordinates)
