@@ -1,9 +1,14 @@
 """The `bgjax` command: a thin face over the library's layers."""
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
+
+
+class _UsageError(Exception):
+    """A mistake in the command line or in a file it names, found by the command itself."""
 
 
 def _enable_x64():
@@ -84,11 +89,69 @@ def _parse_free(text: str) -> dict:
             try:
                 lo, hi = (float(b) for b in bounds.split(":"))
             except ValueError:
-                raise SystemExit(f"error: bounds of {name!r} must read lo:hi, got {bounds!r}")
+                raise _UsageError(
+                    f"--free: bounds of {name.strip()!r} must read lo:hi, got {bounds!r}"
+                ) from None
             out[name.strip()] = (lo, hi)
         else:
             out[name.strip()] = None
     return out
+
+
+def _check_free(model, model_name: str, paths, option: str) -> None:
+    """Each path names a numeric parameter of the model; else an error listing those it has
+    (checked here, before any progress bar, so that the error is the only line printed)."""
+    from bgjax._identify._parameters import resolve_path
+
+    for path in paths:
+        try:
+            np.asarray(resolve_path(path)(model), dtype=float)
+            continue
+        except (AttributeError, IndexError, TypeError, ValueError):
+            pass
+        names, parts = [], []
+        for field in dataclasses.fields(model):
+            value = getattr(model, field.name)
+            (names if hasattr(value, "dtype") else parts).append(field.name)
+        into = f", or a path into {', '.join(parts)}" if parts else ""
+        raise _UsageError(
+            f"{option}: {path!r} is not a parameter of the {model_name} model "
+            f"({type(model).__name__}); its parameters are {', '.join(names)}{into}"
+        )
+
+
+def _check_layout(data, runs, model_name: str) -> None:
+    """Every run has the wheel layout of `--model`; else an error naming the file, the layout
+    it holds and the `--model` that fits it (`bgjax.fit` would only see foreign channels, or
+    for a half car's channels in a full car's fit, road inputs of the wrong shape)."""
+    from bgjax._identify._files import _data_files, _layout_of
+
+    layout = _MODELS[model_name][1]
+    for file, run in zip(_data_files(data), runs):
+        held = _layout_of(run)
+        if held != layout:
+            fits = next(name for name, (_, spec) in _MODELS.items() if spec == held)
+            raise _UsageError(
+                f"{file}: the file holds {held!r} ride data, which --model {model_name} does "
+                f"not fit (it needs {layout!r}); pass --model {fits}"
+            )
+
+
+def _read_starts(path: str, model, model_name: str) -> dict:
+    """The `--start` file: a JSON object from parameter path to a number (or a list)."""
+    import json
+    from pathlib import Path
+
+    try:
+        starts = json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as error:
+        raise _UsageError(f"{path}: not valid JSON: {error.msg} (line {error.lineno}, column "
+                          f"{error.colno})") from None
+    if not isinstance(starts, dict):
+        raise _UsageError(f"{path}: the start values must be a JSON object "
+                          '{"parameter": value, ...}')
+    _check_free(model, model_name, starts, f"--start {path}")
+    return starts
 
 
 def fit_command(args: argparse.Namespace) -> int:
@@ -103,13 +166,14 @@ def fit_command(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
     import bgjax
-    from bgjax._identify._parameters import resolve_path
+    from bgjax._identify._parameters import ParameterSpace, resolve_path
     from bgjax._identify._report import format_table, write_fit_report
 
+    # Everything the command line names is checked before the fit starts, and nothing is
+    # written before the report, which goes into place whole: a failed run leaves no folder.
     out = Path(args.out)
     if out.exists() and not args.force:
-        print(f"error: output folder {out} exists; pass --force to replace it", file=sys.stderr)
-        return 2
+        raise _UsageError(f"output folder {out} exists; pass --force to replace it")
     truth = None
     if args.data is None:
         data_dir = Path(bgjax.__file__).resolve().parent / "data"
@@ -122,13 +186,18 @@ def fit_command(args: argparse.Namespace) -> int:
     else:
         data, model_name = Path(args.data), args.model
         free = args.free or _DEFAULT_FREE[model_name]
-    runs = bgjax.load_ride_data(data)
+    try:
+        runs = bgjax.load_ride_data(data)
+    except ImportError as error:  # an MDF4 file without the optional extra: says which
+        raise _UsageError(str(error)) from error
+    _check_layout(data, runs, model_name)
     factory, layout = _MODELS[model_name]
     model = getattr(bgjax, factory)()
     free_spec = _parse_free(free)
     free_paths = list(free_spec)
+    _check_free(model, model_name, free_paths, "--free")
     if args.start:
-        starts = json.loads(Path(args.start).read_text())
+        starts = _read_starts(args.start, model, model_name)
     elif truth is not None:
         starts = {p: truth[p] * (_SAMPLE_START if i % 2 == 0 else 1 / _SAMPLE_START)
                   for i, p in enumerate(free_paths) if p in truth}
@@ -140,19 +209,28 @@ def fit_command(args: argparse.Namespace) -> int:
         starts = {}
     for path, value in starts.items():
         getter = resolve_path(path)
-        model = eqx.tree_at(getter, model, jnp.broadcast_to(jnp.asarray(value, float),
-                                                            jnp.shape(getter(model))))
+        shape = jnp.shape(getter(model))
+        try:
+            value = jnp.broadcast_to(jnp.asarray(value, float), shape)
+        except (TypeError, ValueError):
+            raise _UsageError(f"--start {args.start}: the start value of {path!r} must be a "
+                              f"number (or an array of shape {shape}), got {value!r}") from None
+        model = eqx.tree_at(getter, model, value)
+    ParameterSpace(model, free_spec)  # bounds, repeats and start values, as the fit checks them
     bar = tqdm(total=args.max_steps, desc="fit", unit="it", leave=False)
 
     def progress(step, loss):
         bar.update(1)
         bar.set_postfix(loss=f"{loss:.4g}")
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", bgjax.IdentifiabilityWarning)
-        result = bgjax.fit(model, runs, free=free_spec, max_steps=args.max_steps,
-                           n_starts=args.starts, progress=progress)
-    bar.close()
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", bgjax.IdentifiabilityWarning)
+            result = bgjax.fit(model, runs, free=free_spec, initial_state=args.initial_state,
+                               max_steps=args.max_steps, n_starts=args.starts,
+                               progress=progress)
+    finally:
+        bar.close()
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     simulated = [bgjax.simulate(result.model, r.road, outputs=r.channels).outputs for r in runs]
@@ -174,20 +252,31 @@ def design_command(args: argparse.Namespace) -> int:
     import numpy as np
 
     import bgjax
+    from bgjax._identify._parameters import ParameterSpace
 
+    # as for `fit`: the command line is checked first, and the report is written whole or not
     out = Path(args.out)
     if out.exists() and not args.force:
-        print(f"error: output folder {out} exists; pass --force to replace it", file=sys.stderr)
-        return 2
+        raise _UsageError(f"output folder {out} exists; pass --force to replace it")
     factory, _ = _MODELS[args.model]
     vehicle = getattr(bgjax, factory)()
     classes = [c.strip().upper() for c in args.road_classes.split(",") if c.strip()]
+    if not classes or any(len(c) != 1 or c not in "ABCDEFGH" for c in classes):
+        raise _UsageError(f"--road-classes must be ISO 8608 classes A to H, comma-separated, "
+                          f"got {args.road_classes!r}")
+    try:
+        speeds = [float(v) for v in args.speeds.split(",")]
+    except ValueError:
+        raise _UsageError(f"--speeds must be comma-separated numbers [m/s], got "
+                          f"{args.speeds!r}") from None
+    free = _parse_free(args.free or _DEFAULT_FREE[args.model])
+    _check_free(vehicle, args.model, free, "--free")
+    ParameterSpace(vehicle, free)
     roads = [bgjax.iso8608_profile(jax.random.key(i), length=args.road_length, spacing=0.05,
                                    road_class=c, tracks=bgjax.IndependentTracks())
              for i, c in enumerate(classes)]
-    speeds = [float(v) for v in args.speeds.split(",")]
     kw = dict(
-        free=_parse_free(args.free or _DEFAULT_FREE[args.model]),
+        free=free,
         limits={"working_space_rms": args.max_working_space,
                 "tyre_load_ratio": args.max_tyre_load},
         steps=args.steps, road_labels=[f"class {c}" for c in classes],
@@ -208,14 +297,50 @@ def design_command(args: argparse.Namespace) -> int:
     return 0 if result.satisfied else 1
 
 
+# The errors that a user's input causes, reported in one line with exit status 2. ValueError
+# is how the library rejects an argument or a file (RideDataError and json's errors are
+# ValueErrors), OSError is the file system's answer about a path the user named. Anything else
+# (a TypeError, a KeyError, a solver's RuntimeError ...) is a bug in bgjax and keeps its
+# traceback.
+_USER_ERRORS = (_UsageError, ValueError, OSError)
+
+
+def _one_line(error: BaseException) -> str:
+    """The error's message on one line: an OSError as `path: reason`, without its errno;
+    lines of a multi-line message joined (with '; ' where a line ends without a stop)."""
+    if isinstance(error, OSError) and error.strerror and error.filename is not None:
+        text = f"{error.filename}: {error.strerror[:1].lower()}{error.strerror[1:]}"
+    else:
+        text = str(error) or type(error).__name__
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    out = lines[0] if lines else type(error).__name__
+    for line in lines[1:]:
+        out += (" " if out[-1] in ".:;," else "; ") + line
+    return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its usage errors in the same one-line form as every other error."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="bgjax", description="Differentiable vehicle ride dynamics (bond-graph method)."
     )
+    debug_help = "on an error, show the traceback instead of a one-line message"
+    parser.add_argument("--debug", action="store_true", help=debug_help)
+    # also after the subcommand; SUPPRESS keeps a subcommand from resetting `bgjax --debug`
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help=debug_help)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("kinematics", help="kinematic matrices of both suspensions, checked")
+    p = sub.add_parser("kinematics", parents=[common],
+                       help="kinematic matrices of both suspensions, checked")
     p.set_defaults(func=kinematics)
-    p = sub.add_parser("fit", help="fit suspension parameters to ride data")
+    p = sub.add_parser("fit", parents=[common], help="fit suspension parameters to ride data")
     p.add_argument("data", nargs="?", default=None,
                    help="ride-data file or folder (default: the package's sample dataset)")
     p.add_argument("--model", choices=sorted(_MODELS), default="full-car")
@@ -223,12 +348,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated parameters to fit, optionally with bounds: "
                         "k_1,b_1,alpha=0.1:1.5")
     p.add_argument("--start", default=None, help="JSON file of start values")
+    p.add_argument("--initial-state", choices=("estimate", "equilibrium"), default="estimate",
+                   help="what each run starts from: 'estimate' (default): an unknown state, "
+                        "estimated per run; 'equilibrium': static equilibrium on the road "
+                        "(for runs that begin at rest)")
     p.add_argument("--out", default="bgjax-fit", help="output folder (default: bgjax-fit)")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.add_argument("--max-steps", type=int, default=100)
     p.add_argument("--starts", type=int, default=1, help="number of random starts")
     p.set_defaults(func=fit_command)
-    p = sub.add_parser("design", help="optimise suspension parameters for ride comfort")
+    p = sub.add_parser("design", parents=[common],
+                       help="optimise suspension parameters for ride comfort")
     p.add_argument("--model", choices=sorted(_MODELS), default="quarter-car")
     p.add_argument("--free", default=None, help="comma-separated parameters (with lo:hi)")
     p.add_argument("--road-classes", default="B,C,D", help="ISO 8608 classes, e.g. B,C,D")
@@ -245,7 +375,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=design_command)
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except _USER_ERRORS as error:
+        if args.debug:
+            raise
+        print(f"error: {_one_line(error)}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,4 +1,9 @@
-"""The command line: each subcommand runs end to end."""
+"""The command line: each subcommand runs end to end, and every user error is one line."""
+
+import json
+
+import numpy as np
+import pytest
 
 from bgjax.cli import main
 
@@ -12,8 +17,6 @@ def test_demo_prints_both_kinematic_matrices_and_their_check(capsys):
 
 
 def test_fit_without_data_fits_the_shipped_sample(tmp_path, capsys):
-    import json
-
     out = tmp_path / "report"
     assert main(["fit", "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -39,3 +42,142 @@ def test_design_command_writes_its_report(tmp_path):
     assert rc in (0, 1)  # 1: limits not yet met after five steps, which the table says
     assert (out / "design.json").stat().st_size > 0 and (out / "table.txt").exists()
     assert main(["design", "--out", str(out)]) == 2  # never replaced without --force
+
+
+# ---------------------------------------------------------------------------------------------
+# user errors: one line `error: ...` on stderr, exit status 2, no traceback, no output folder
+
+QUARTER_HEADER = ["time", "road", "sprung_acceleration", "tyre_load"]
+QUARTER_UNITS = {"time": "s", "road": "m", "sprung_acceleration": "m/s^2", "tyre_load": "N"}
+
+
+def _quarter_csv(folder, stem="run", ts=None, units=None, cell=None, sidecar=True):
+    """A quarter-car CSV with its sidecar, written by hand as docs/ride-data.md describes;
+    `cell=(line, column, text)` replaces one cell (line 1 is the header)."""
+    ts = 0.01 * np.arange(1200) if ts is None else ts
+    rng = np.random.default_rng(0)
+    table = np.column_stack([ts, 0.01 * rng.normal(size=ts.size), rng.normal(size=ts.size),
+                             1e3 * rng.normal(size=ts.size)])
+    lines = [",".join(QUARTER_HEADER)] + [",".join(repr(float(x)) for x in row)
+                                          for row in table]
+    if cell is not None:
+        line, column, text = cell
+        cells = lines[line - 1].split(",")
+        cells[column] = text
+        lines[line - 1] = ",".join(cells)
+    path = folder / f"{stem}.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if sidecar:
+        meta = {"layout": "quarter_car", "road_input": "wheels",
+                "units": {**QUARTER_UNITS, **(units or {})}}
+        (folder / f"{stem}.json").write_text(json.dumps(meta), encoding="utf-8")
+    return path
+
+
+def _user_error(capsys, tmp_path, argv) -> str:
+    """Run the command; check the error's form and that nothing was written; its message."""
+    out = tmp_path / "report"
+    before = set(tmp_path.iterdir())
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err and "np." not in err, err
+    assert not out.exists() and set(tmp_path.iterdir()) == before  # no folder, no temporary
+    return lines[0]
+
+
+def test_a_nan_cell_names_file_row_and_column(tmp_path, capsys):
+    path = _quarter_csv(tmp_path, cell=(8, 2, "nan"))
+    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car"])
+    assert "run.csv, row 8, column 'sprung_acceleration'" in line and "not a finite" in line
+
+
+def test_a_missing_sidecar_is_named(tmp_path, capsys):
+    path = _quarter_csv(tmp_path, sidecar=False)
+    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car"])
+    assert "run.csv" in line and "no sidecar" in line and "run.json" in line
+
+
+def test_an_unknown_unit_names_the_sidecar_and_column(tmp_path, capsys):
+    path = _quarter_csv(tmp_path, units={"tyre_load": "kg"})
+    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car"])
+    assert "run.json, column 'tyre_load'" in line and "'kg' is not a unit of force" in line
+
+
+def test_a_dropped_sample_is_reported_at_its_row(tmp_path, capsys):
+    # sample 998 dropped: line 1000 (the header is line 1) holds the sample after the gap
+    path = _quarter_csv(tmp_path, ts=np.delete(0.01 * np.arange(1200), 998))
+    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car"])
+    assert "run.csv, row 1000, column 'time'" in line and "not uniform" in line
+    assert "0.02 s" in line and "median step 0.01 s" in line
+
+
+def test_a_path_that_does_not_exist_says_so(tmp_path, capsys):
+    for name in ("absent.csv", "absent_folder"):
+        line = _user_error(capsys, tmp_path, ["fit", str(tmp_path / name)])
+        assert name in line and "no such file or directory" in line
+        assert "unknown file type" not in line
+    line = _user_error(capsys, tmp_path, ["fit", "--start", str(tmp_path / "absent.json")])
+    assert "absent.json: no such file or directory" in line and "Errno" not in line
+
+
+def test_a_free_parameter_the_model_lacks_lists_those_it_has(tmp_path, capsys):
+    path = _quarter_csv(tmp_path)
+    line = _user_error(capsys, tmp_path,
+                       ["fit", str(path), "--model", "quarter-car", "--free", "k_s,k_x"])
+    assert "--free: 'k_x' is not a parameter of the quarter-car model" in line
+    assert "m_s, m_u, k_s, b_s, k_t, b_t" in line
+    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car",
+                                          "--free", "k_s=1:x"])
+    assert "bounds of 'k_s' must read lo:hi" in line
+    line = _user_error(capsys, tmp_path, ["design", "--free", "k_1"])
+    assert "'k_1' is not a parameter of the quarter-car model" in line
+
+
+def test_ride_data_of_another_layout_names_the_model_that_fits(tmp_path, capsys):
+    path = _quarter_csv(tmp_path)
+    for model in ("full-car", "half-car"):
+        line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", model])
+        assert "run.csv" in line and "'quarter_car' ride data" in line
+        assert f"--model {model} does not fit" in line and "pass --model quarter-car" in line
+
+
+def test_debug_shows_the_traceback(tmp_path, capsys):
+    from bgjax import RideDataError
+
+    path = _quarter_csv(tmp_path, cell=(8, 2, "nan"))
+    for argv in (["--debug", "fit", str(path)], ["fit", str(path), "--debug"]):
+        with pytest.raises(RideDataError, match="row 8"):
+            main([*argv, "--model", "quarter-car", "--out", str(tmp_path / "report")])
+    assert not (tmp_path / "report").exists()
+
+
+def test_usage_errors_are_one_line_too(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["fit", "--model", "bicycle"])
+    assert info.value.code == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "'bicycle'" in lines[0]
+
+
+def test_initial_state_reaches_fit(tmp_path, monkeypatch):
+    import bgjax
+
+    class Reached(Exception):  # not a user error: it must come through, traceback and all
+        pass
+
+    seen = []
+
+    def fake_fit(model, runs, **kwargs):
+        seen.append(kwargs["initial_state"])
+        raise Reached
+
+    monkeypatch.setattr(bgjax, "fit", fake_fit)
+    path = _quarter_csv(tmp_path)
+    argv = ["fit", str(path), "--model", "quarter-car", "--out", str(tmp_path / "report")]
+    for extra in (["--initial-state", "equilibrium"], []):
+        with pytest.raises(Reached):
+            main(argv + extra)
+    assert seen == ["equilibrium", "estimate"]
+    assert not (tmp_path / "report").exists()

@@ -458,6 +458,45 @@ def test_too_few_samples_and_arguments(tmp_path):
     _expect_error(tmp_path, tmp_path / "empty.csv", ["empty.csv", "no header"])
 
 
+def test_a_dropped_sample_is_reported_at_the_row_after_the_gap(tmp_path):
+    # Sample 998 dropped: CSV line 1000 (the header is line 1) holds the sample after the gap.
+    # Compared with the mean step, which the gap shifts, every step would be off (row 3).
+    table = np.delete(_quarter_table(n=1200), 998, axis=0)
+    table[:, 0] = np.delete(DT * np.arange(1200), 998)
+    path = _quarter_file(tmp_path, "gap", table=table)
+    error = _expect_error(tmp_path, path, ["gap.csv", "row 1000", "'time'", "not uniform",
+                                           "is 0.02 s", "median step 0.01 s"])
+    assert (error.row, error.column) == (1000, "time") and "np." not in str(error)
+    arrays = {c: table[:, j] for j, c in enumerate(QUARTER_HEADER)}
+    np.savez(tmp_path / "gap_npz.npz", **arrays)
+    (tmp_path / "gap_npz.json").write_text(json.dumps(QUARTER_META))
+    error = _expect_error(tmp_path, tmp_path / "gap_npz.npz", ["sample 998", "this sample"])
+    assert error.row == 998
+    # a step off by a few millionths prints with the digits that tell it from the median
+    table = _quarter_table()
+    table[60:, 0] += 3e-6 * DT
+    path = _quarter_file(tmp_path, "slight", table=table)
+    _expect_error(tmp_path, path, ["row 62", "is 0.01000003 s", "median step 0.01 s"])
+
+
+def test_messages_show_plain_numbers_and_missing_paths(tmp_path):
+    table = _quarter_table()
+    table[50, 0] = table[49, 0]
+    error = _expect_error(tmp_path, _quarter_file(tmp_path, "repeat", table=table),
+                          ["0.49 s follows 0.49 s"])
+    assert "np." not in str(error)
+    path = _quarter_file(tmp_path, "run")
+    error = _expect_error(tmp_path, path, ["at 0.5 s"], resample=np.float64(0.5))
+    assert "np." not in str(error)
+    with pytest.raises(ValueError, match=r"got -0\.5\.") as info:
+        load_ride_data(path, resample=np.float64(-0.5))
+    assert "np." not in str(info.value)
+    # a path that does not exist says so, whatever its suffix (not "unknown file type")
+    for name in ("absent", "absent.csv", "absent.txt"):
+        _expect_error(tmp_path, tmp_path / name, [name, "no such file or directory"])
+    _expect_error(tmp_path, [path, tmp_path / "absent.npz"], ["absent.npz", "no such file"])
+
+
 # ---------------------------------------------------------------------------------------------
 # writing: atomic, never overwriting without leave
 

@@ -238,8 +238,9 @@ def load_ride_data(
         road rate need two). The default 100 is a floor below which no ride-model fit is
         meaningful — at 100 Hz it is one second, one period of body bounce — not a guarantee
         that a run is long enough.
-    - `time_tolerance`: sampling counts as uniform when every time step differs from the mean
-        step by at most this fraction of it.
+    - `time_tolerance`: sampling counts as uniform when every time step differs from the
+        median step by at most this fraction of it (the median, so that a dropped sample is
+        reported at the row after the gap).
 
     **Returns:**
 
@@ -252,9 +253,13 @@ def load_ride_data(
     for an MDF4 file when `asammdf` is missing.
     """
     if not isinstance(min_samples, int) or isinstance(min_samples, bool) or min_samples < 2:
-        raise ValueError(f"`min_samples` must be an integer of at least 2, got {min_samples!r}.")
+        raise ValueError(
+            f"`min_samples` must be an integer of at least 2, got {_plain(min_samples)!r}."
+        )
     if not (isinstance(time_tolerance, int | float) and 0 <= time_tolerance < 1):
-        raise ValueError(f"`time_tolerance` must be a number in [0, 1), got {time_tolerance!r}.")
+        raise ValueError(
+            f"`time_tolerance` must be a number in [0, 1), got {_plain(time_tolerance)!r}."
+        )
     if resample is not None:
         if not (
             isinstance(resample, int | float | np.floating)
@@ -262,13 +267,19 @@ def load_ride_data(
             and resample > 0
         ):
             raise ValueError(
-                f"`resample` must be None or a positive time step in s, got {resample!r}."
+                f"`resample` must be None or a positive time step in s, got {_plain(resample)!r}."
             )
         resample = float(resample)
     runs = []
     for file in _data_files(path):
         runs.append(_load_one(file, resample, min_samples, float(time_tolerance)))
     return runs
+
+
+def _plain(value):
+    """A numpy scalar as the Python number it holds, so a message shows `0.5`, not
+    `np.float64(0.5)`."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _data_files(path) -> list[Path]:
@@ -298,12 +309,15 @@ def _data_files(path) -> list[Path]:
         if not paths:
             raise ValueError("`path` is an empty list: give at least one ride-data file.")
     for file in paths:
+        # existence first: a mistyped name is a missing file, whatever its suffix
+        if not file.exists():
+            raise RideDataError(file, "no such file or directory.")
         if file.suffix.lower() not in _DATA_SUFFIXES:
             raise RideDataError(
                 file, f"unknown file type; ride data are {', '.join(_DATA_SUFFIXES)} files."
             )
         if not file.is_file():
-            raise RideDataError(file, "no such file.")
+            raise RideDataError(file, "not a file.")
     return paths
 
 
@@ -587,7 +601,7 @@ def _build_run(
         sample, column = np.argwhere(bad)[0]
         raise RideDataError(
             path,
-            f"{data[sample, column]} is not a finite number (NaN or inf).",
+            f"{float(data[sample, column])} is not a finite number (NaN or inf).",
             column=table.columns[column],
             row=int(table.rows[sample]),
             row_label=table.row_label,
@@ -609,21 +623,24 @@ def _build_run(
         k = int(np.argmax(steps <= 0)) + 1
         raise RideDataError(
             path,
-            f"time must increase strictly; {ts[k]!r} s follows {ts[k - 1]!r} s "
+            f"time must increase strictly; {float(ts[k])!r} s follows {float(ts[k - 1])!r} s "
             f"({table.row_label} {int(table.rows[k - 1])}).",
             column="time",
             row=int(table.rows[k]),
             row_label=table.row_label,
         )
     if resample is None:
-        mean_step = (ts[-1] - ts[0]) / (n - 1)
-        off = np.abs(steps - mean_step) > time_tolerance * mean_step
+        # the median, not the mean: one dropped sample shifts the mean step of every row (so
+        # the first step would be reported), but leaves the median where the steps are
+        median_step = float(np.median(steps))
+        off = np.abs(steps - median_step) > time_tolerance * median_step
         if off.any():
             k = int(np.argmax(off)) + 1
+            step, median = _distinct(float(steps[k - 1]), median_step)
             raise RideDataError(
                 path,
-                f"sampling is not uniform: the step to this row is {steps[k - 1]!r} s, the mean "
-                f"step {mean_step!r} s (tolerance {time_tolerance:g} of it); pass "
+                f"sampling is not uniform: the step to this {table.row_label} is {step} s, the "
+                f"median step {median} s (tolerance {time_tolerance:g} of it); pass "
                 "`resample=` a time step to interpolate onto a uniform grid.",
                 column="time",
                 row=int(table.rows[k]),
@@ -634,7 +651,7 @@ def _build_run(
         if n < min_samples:
             raise RideDataError(
                 path,
-                f"too few samples after resampling at {resample!r} s: {n}, at least "
+                f"too few samples after resampling at {resample:g} s: {n}, at least "
                 f"{min_samples} needed.",
             )
         grid = ts[0] + resample * np.arange(n)
@@ -652,6 +669,16 @@ def _build_run(
         units=tuple(_si_unit(quantities[columns[j]]) for j in channel_index),
         name=name,
     )
+
+
+def _distinct(a: float, b: float) -> tuple[str, str]:
+    """Two numbers as text, with the fewest significant digits (at least 6) that tell them
+    apart: a step off by a millionth must not print as the median it differs from."""
+    for digits in range(6, 18):
+        text_a, text_b = f"{a:.{digits}g}", f"{b:.{digits}g}"
+        if text_a != text_b:
+            return text_a, text_b
+    return repr(a), repr(b)
 
 
 def _road_inputs(
