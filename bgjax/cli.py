@@ -233,7 +233,7 @@ def fit_command(args: argparse.Namespace) -> int:
         bar.close()
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    simulated = [bgjax.simulate(result.model, r.road, outputs=r.channels).outputs for r in runs]
+    simulated = result.simulate(runs)  # each run from the initial state the fit found
     print(f"{result.reason} after {result.n_steps} iterations; loss {result.loss:.6g}")
     print(format_table(result, bgjax.PARAMETER_UNITS, truth))
     write_fit_report(out, result, runs, simulated, units=bgjax.PARAMETER_UNITS, truth=truth,

@@ -10,9 +10,15 @@ the same free parameters (k_s and b_s at each corner) and the same starts (±40 
   displacement z0 linearly interpolated, its rate entering through a shifted state so that
   lsim's linear interpolation is exact, as in `experiments/benchmark.py`).
 
-Both are scored by the largest relative parameter error against the truth. The target of the
-issue: bgjax at least 5× faster excluding compilation and no slower including it, at equal or
-better accuracy. The nonlinear-geometry case is not benchmarked yet.
+Both are scored by the largest relative parameter error against the truth. The targets:
+bgjax at least 5× faster excluding compilation and no slower including it, at equal or
+better accuracy. The data start in static equilibrium, which the scipy route assumes, so
+bgjax is given the same assumption (`initial_state="equilibrium"`).
+
+A full run also measures what an unknown initial state costs: the same fit with
+`initial_state="estimate"` (variable projection, the default) against the equilibrium
+assumption, seconds per iteration in alternating rounds (target: at most 1.5× slower). The
+nonlinear-geometry case is in `experiments/nonlinear_benchmark.py`.
 
 `--quick` proves the script runs, it does not measure: a 3 s record (its road synthesised by
 one compiled call), the synthetic data made by the lsim route at the truth instead of
@@ -117,6 +123,35 @@ def _scipy_fit(truth, run, channels, p0):
     return p0 * np.exp(sol.x), int(sol.nfev)
 
 
+def _variable_projection_cost(start, run, rounds: int = 7) -> dict:
+    """Seconds per iteration of the same fit with the initial state estimated (variable
+    projection) and assumed (equilibrium), in alternating rounds: each round runs both fits
+    (compiled already) and times the iterations between the first and the last progress call,
+    the setup and the covariance left out. The ratio is the median of the rounds' ratios."""
+    import statistics
+
+    import bgjax
+
+    def per_iteration(initial_state):
+        steps = []
+        bgjax.fit(start, run, free=["k_s", "b_s"], initial_state=initial_state,
+                  progress=lambda n, loss: steps.append(time.perf_counter()))
+        return (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
+
+    per_iteration("estimate")  # compile
+    est, eq, ratios = [], [], []
+    for i in range(rounds):
+        order = ("estimate", "equilibrium") if i % 2 == 0 else ("equilibrium", "estimate")
+        times = {mode: per_iteration(mode) for mode in order}
+        est.append(times["estimate"])
+        eq.append(times["equilibrium"])
+        ratios.append(times["estimate"] / times["equilibrium"])
+    return {"rounds": rounds, "estimate_s": statistics.median(est),
+            "equilibrium_s": statistics.median(eq),
+            "slowdown_per_iteration": statistics.median(ratios), "ratio_min": min(ratios),
+            "ratio_max": max(ratios)}  # fmt: skip
+
+
 def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run both fits and write `identification_benchmark.json` and `.md`.
@@ -146,7 +181,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         # scaled to all iterations; the total includes every compilation.
         steps = []
         t = time.perf_counter()
-        first = bgjax.fit(start, run, free=["k_s", "b_s"],
+        # The scipy route starts from the static equilibrium (the data do): bgjax the same.
+        first = bgjax.fit(start, run, free=["k_s", "b_s"], initial_state="equilibrium",
                           progress=lambda n, loss: steps.append(time.perf_counter()))
         bgjax_total = time.perf_counter() - t
         per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
@@ -157,6 +193,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         t = time.perf_counter()
         scipy_p, nfev = _scipy_fit(truth, run, channels, p0)
         scipy_total = time.perf_counter() - t
+
+    projection = None if quick else _variable_projection_cost(start, run)
 
     err_bgjax = float(np.max(np.abs(first.estimate / want - 1)))
     err_scipy = float(np.max(np.abs(scipy_p / want - 1)))
@@ -174,11 +212,15 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         "speedup_excluding_compile": scipy_total / bgjax_iterations,
         "speedup_including_compile": scipy_total / bgjax_total,
     }
+    results["variable_projection"] = projection or {"status": "skipped (quick)"}
     results["targets"] = {
         "excluding compile >= 5x": results["speedup_excluding_compile"] >= 5,
         "including compile >= 1x": results["speedup_including_compile"] >= 1,
         "accuracy equal or better": err_bgjax <= err_scipy * 1.01 + 1e-6,
     }
+    if projection is not None:
+        results["targets"]["estimated initial state: iteration <= 1.5x"] = (
+            projection["slowdown_per_iteration"] <= 1.5)
     table = "\n".join([
         f"# Identification benchmark ({'quick' if quick else 'full'}, "
         f"{results['samples']} samples, 8 parameters)", "",
@@ -186,7 +228,13 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         f"| bgjax.fit incl. compile | {bgjax_total:.2f} | {err_bgjax:.2e} |",
         f"| bgjax.fit iterations | {bgjax_iterations:.3f} | |",
         f"| scipy least_squares over lsim | {scipy_total:.2f} | {err_scipy:.2e} |", "",
-    ] + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()] + [""])
+    ] + ([] if projection is None else [
+        "Unknown initial state (variable projection) against the equilibrium assumption, "
+        f"seconds per iteration, {projection['rounds']} alternating rounds:", "",
+        f"- equilibrium: {projection['equilibrium_s']:.4f} s, estimated: "
+        f"{projection['estimate_s']:.4f} s; ratio {projection['slowdown_per_iteration']:.2f} "
+        f"(rounds {projection['ratio_min']:.2f}–{projection['ratio_max']:.2f})", "",
+    ]) + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()] + [""])
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"
     files = write_outputs(names, (text.encode(), table.encode()))
     print(table)

@@ -19,7 +19,8 @@ of the 95 % intervals, with the classical (white-residual) intervals beside the 
 Targets: (a) max error ≤ 1 % for every parameter, coverage in [90 %, 98 %]; (b) coverage
 ≥ 85 %.
 
-`--quick` proves the script runs: 6 runs of 6 s at 100 Hz (coverage then means little).
+`--quick` proves the script runs: 2 runs of 5 s at 100 Hz per case (coverage then means
+nothing; `tests/test_identification_coverage.py` checks a small study).
 
     python -m experiments.identification_coverage [--quick] [--out DIR] [--force]
 """
@@ -194,7 +195,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run the study and write `identification_coverage.json`, `.md` and `.png`.
 
-    **Arguments:** `quick` (6 runs of 6 s at 100 Hz), `out_dir` (default a new folder under
+    **Arguments:** `quick` (2 runs of 5 s at 100 Hz), `out_dir` (default a new folder under
     `out/identification_coverage/`), `force` (replace existing result files).
 
     **Returns:** the results dict, with `"files"` naming the files written.
@@ -206,7 +207,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
     names = [out / f"{NAME}.json", out / f"{NAME}.md", out / f"{NAME}.png"]
     refuse_existing(names, force)
-    n_runs, duration, rate = (6, 6.0, 100.0) if quick else (50, 20.0, 200.0)
+    n_runs, duration, rate = (2, 5.0, 100.0) if quick else (50, 20.0, 200.0)
     t = time.perf_counter()
     with quick_compilation(quick):
         fits = study(range(n_runs), duration=duration, rate=rate)
@@ -243,4 +244,4 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main, NAME, __doc__, quick_help="6 runs of 6 s at 100 Hz"))
+    sys.exit(run_cli(main, NAME, __doc__, quick_help="2 runs of 5 s at 100 Hz"))

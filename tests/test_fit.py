@@ -153,6 +153,11 @@ def test_bad_fit_requests_are_clear_errors():
         fit(car, other, free=["k_s"])
     with pytest.raises(ValueError, match="no free parameters"):
         fit(car, run, free=[])
+    two = bgjax.wheel_inputs(bgjax.iso8608_profile(jax.random.key(1), length=60.0,
+                                                   spacing=0.05, road_class="C"),
+                             10.0, layout="roll_half_car")  # fmt: skip
+    with pytest.raises(ValueError, match="2 wheels .* QuarterCar has 1 road inputs"):
+        fit(car, RideRun(two, run.measured, run.channels, run.units), free=["k_s"])
 
 
 def test_explicit_starts_are_used_and_the_best_is_kept():

@@ -133,6 +133,18 @@ class FitResult:
         z = float(jax.scipy.special.ndtri(1.0 - tail))
         return self.estimate - z * self.std, self.estimate + z * self.std
 
+    def simulate(self, runs: RideRun | Sequence[RideRun]) -> list:
+        """The fitted model's channels of each run (the runs of the fit, in their order), each
+        from the run's initial state as the fit found it, as arrays `(n_times, n_channels)`:
+        what the measurements are compared with."""
+        from .._simulate import simulate
+
+        runs = [runs] if isinstance(runs, RideRun) else list(runs)
+        if len(runs) != len(self.run_names):
+            raise ValueError(f"the fit had {len(self.run_names)} runs, got {len(runs)}")
+        return [simulate(self.model, r.road, outputs=r.channels, initial_state=x0).outputs
+                for r, x0 in zip(runs, self.initial_states)]
+
     def table(self) -> list[dict]:
         """Rows `parameter, start, estimate, lower, upper` for reports."""
         return [
@@ -150,7 +162,13 @@ def _check_runs(model, runs: Sequence[RideRun]):
     if not runs:
         raise ValueError("fit needs at least one run of data")
     names = _output_names(model)
+    n_wheels = _n_road_inputs(model)
     for r in runs:
+        if r.road.n_wheels != n_wheels:
+            raise ValueError(
+                f"run {r.name!r}: its road has {r.road.n_wheels} wheels {r.road.wheel_names}, "
+                f"but {type(model).__name__} has {n_wheels} road inputs: ride data of another "
+                "vehicle layout")
         unknown = [c for c in r.channels if c not in names]
         if unknown:
             raise ValueError(
@@ -158,6 +176,12 @@ def _check_runs(model, runs: Sequence[RideRun]):
                 f"{type(model).__name__}; its outputs are {names}"
             )
     return runs
+
+
+def _n_road_inputs(model) -> int:
+    if isinstance(model, NonlinearHalfCar):
+        return 2
+    return len(eqx.filter_eval_shape(lambda m: m.linear_model(), model).road_inputs)
 
 
 def _output_names(model):

@@ -17,7 +17,9 @@ def _unit(label: str, units: dict) -> str:
 
 
 def format_table(result, units: dict, truth: dict | None = None) -> str:
-    """Parameter, start, fitted, 95 % interval, unit (and the truth, when known)."""
+    """Parameter, start, fitted, 95 % interval, unit (and the truth, when known); then what
+    the fit assumed (channels, weights, window, initial states, intervals) and how white the
+    residuals it left are."""
     head = ["parameter", "start", "fitted", "95% interval"] + (["truth"] if truth else []) + [
         "unit"]
     rows = []
@@ -29,19 +31,62 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
         if truth:
             row.append(f"{truth[name]:.5g}" if name in truth else "")
         rows.append(row + [_unit(name, units)])
+    lines = _columns(head, rows)
+    method = result.covariance_method
+    lines += ["", f"intervals: {_INTERVALS.get(method, method)}"]
+    for i, run in enumerate(result.run_names):
+        lines += ["", f"run {run}:"]
+        channels = result.channels[i]
+        weights = ", ".join(f"{c} × {result.weights.get(c, 1.0):g}" for c in channels)
+        window = f"from {result.warmup[i]:g} s (warm-up left out)" if result.warmup[i] else (
+            "the whole record")
+        band = "" if result.band is None else (
+            f", residual spectrum in {result.band[0]:g}–{result.band[1]:g} Hz")
+        lines.append(f"  loss: {weights} (each over its RMS); {window}{band}")
+        x0 = result.initial_states[i]
+        method = result.initial_state_method[i]
+        if x0 is None:
+            lines.append(f"  initial state: {method} (solved by the simulation)")
+        else:
+            state = ", ".join(f"{n} = {v:.4g}" for n, v in zip(result.state_names, x0))
+            lines.append(f"  initial state ({method}): {state}")
+        white = result.whiteness[i]
+        if white:
+            lines.append("  residual whiteness (lag-1 autocorrelation, Ljung–Box p):")
+            lines += _columns(["    channel", "lag-1", "p", ""], [
+                [f"    {c}", f"{w['lag1_autocorrelation']:.3f}", f"{w['ljung_box_p']:.3g}",
+                 "" if not w["ljung_box_p"] < 0.01 else "not white"]
+                for c, w in white.items()])
+    return "\n".join(lines)
+
+
+_INTERVALS = {
+    "hac": "robust to coloured residuals (sandwich with a Newey–West long-run covariance)",
+    "classical": "classical, s² (JᵀJ)⁻¹ (right only if the residuals are white)",
+}
+
+
+def _columns(head, rows) -> list[str]:
     widths = [max(len(r[j]) for r in [head] + rows) for j in range(len(head))]
-    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
-    return "\n".join([line(head), line(["-" * w for w in widths])] + [line(r) for r in rows])
+    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()  # noqa: E731
+    return [line(head), line(["-" * w for w in widths])] + [line(r) for r in rows]
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def _record(result, units, truth, extra):
     return {
         "parameters": [
-            {"name": n, "start": float(s), "estimate": float(e), "std": float(sd),
-             "lower95": float(lo), "upper95": float(hi), "unit": _unit(n, units),
+            {"name": n, "start": float(s), "estimate": float(e), "std": _finite_or_none(sd),
+             "classical_std": _finite_or_none(c), "lower95": _finite_or_none(lo),
+             "upper95": _finite_or_none(hi), "unit": _unit(n, units),
              **({"truth": float(truth[n])} if truth and n in truth else {})}
-            for n, s, e, sd, lo, hi in zip(result.labels, result.start, result.estimate,
-                                           result.std, result.lower, result.upper)
+            for n, s, e, sd, c, lo, hi in zip(result.labels, result.start, result.estimate,
+                                              result.std, result.classical_std, result.lower,
+                                              result.upper)
         ],
         "correlation": np.where(np.isfinite(result.correlation), result.correlation,
                                 None).tolist(),
@@ -51,6 +96,20 @@ def _record(result, units, truth, extra):
         "n_steps": result.n_steps,
         "loss": result.loss,
         "history": result.history,
+        "intervals": result.covariance_method,
+        "band_hz": None if result.band is None else list(result.band),
+        "runs": [
+            {"name": name, "channels": list(result.channels[i]),
+             "weights": {c: result.weights.get(c, 1.0) for c in result.channels[i]},
+             "warmup_s": result.warmup[i],
+             "initial_state_method": result.initial_state_method[i],
+             "initial_state": None if result.initial_states[i] is None else dict(
+                 zip(result.state_names, (float(v) for v in result.initial_states[i]))),
+             "whiteness": {c: {k: _finite_or_none(v) if isinstance(v, float) else v
+                               for k, v in w.items()}
+                           for c, w in result.whiteness[i].items()}}
+            for i, name in enumerate(result.run_names)
+        ],
         **extra,
     }
 

@@ -17,6 +17,8 @@ for the covariance, `(JᵀP⊥J)⁻¹` being the parameters' block of the joint 
 not see (e.g. roll without a roll channel) get no value rather than an arbitrary one.
 """
 
+import math
+
 import diffrax
 import equinox as eqx
 import jax
@@ -158,68 +160,69 @@ def _run_residual(vehicle, problem: FitProblem, i, initial_state):
 
 
 class _Projection(eqx.Module):
-    """A run's eliminated initial state: the orthonormal basis `Q` of the (scaled, warm-up
-    dropped) free responses' range, the estimated offset `δ` from equilibrium, its rank."""
+    """A run's eliminated initial state: the scaled free responses `A` (warm-up dropped, in
+    the loss's space, columns scaled to unit norm) and `W` with `A W` an orthonormal basis of
+    their range (`P⊥ = I − A W Wᵀ Aᵀ`), the offset `δ` from equilibrium that the fit
+    estimates, and its rank (the states the channels see)."""
 
     basis: jax.Array
+    whitening: jax.Array
     offset: jax.Array
     rank: jax.Array
 
 
 def _projection(vehicle, problem: FitProblem, i, base_residual) -> _Projection:
     """Eliminate run `i`'s initial-state offset `δ` from `r = b + A δ` (`b` the residual from
-    equilibrium): `δ̂ = −A⁺ b`, and the basis that projects it out."""
+    equilibrium): `δ̂ = −A⁺ b`, and what projects it out.
+
+    By the Gram matrix `AᵀA = V Λ Vᵀ` of the column-scaled `A` (`W = V Λ^{-1/2}` over the
+    kept directions): its products with `A` are the only ones over the whole record, and each
+    costs about as much as the simulation's own pass, where a Householder QR of the same
+    tall matrix is an order of magnitude slower on a CPU. The normal equations square the
+    condition number, at most `1 / _STATE_RANK_RTOL` after the scaling: the projection is
+    then orthogonal to about `1e-4` in the weakest kept direction and to rounding in the
+    rest, which moves neither the residual nor the fit."""
     lm = linear_model_of(vehicle)
     a, _, c, _ = lm.state_space()
     names = lm.output_names
     c = c[np.array([names.index(ch) for ch in problem.channels[i]], dtype=int)]
     road = problem.roads[i]
     phi = jax.scipy.linalg.expm(a * (road.ts[1] - road.ts[0]))
-
-    def step(rows, _):
-        return rows @ phi, rows
-
     # C Φᵏ for k = 0..T−1: the response of every output to every initial state, `(T, p, n)`.
-    _, free = jax.lax.scan(step, c, None, length=road.ts.shape[0])
+    free = _free_responses(phi, c, road.ts.shape[0])
     basis = _to_loss_space(free * problem.scales[i][None, :, None], problem.skips[i],
                            problem.bands[i])  # fmt: skip
     basis = jnp.where(jnp.isfinite(basis), basis, 0.0)
     norms = jnp.sqrt(jnp.sum(basis**2, axis=0))
     norms = jnp.where(norms > 0, norms, 1.0)
-    q, keep = _orthonormal_range(basis / norms[None, :])
-    offset = -_least_squares(basis, q, base_residual)
-    return _Projection(q, offset, jnp.sum(keep))
-
-
-
-def _orthonormal_range(a):
-    """`(Q, keep)`: an orthonormal basis of the range of the column-scaled `a` `(N, n)`, tall
-    and skinny, with the columns of directions below `_STATE_RANK_RTOL` zeroed.
-
-    Two passes of a Gram (Cholesky-QR-like) orthogonalisation by symmetric eigenproblems of
-    `n × n` matrices: a Householder QR of such a matrix is an order of magnitude slower on a
-    CPU (LAPACK's unblocked panel), and the second pass restores orthogonality to rounding
-    for condition numbers up to about 1e8 (CholeskyQR2)."""
-    lam, v = jnp.linalg.eigh(a.T @ a)
+    basis = basis / norms[None, :]
+    lam, v = jnp.linalg.eigh(basis.T @ basis)
     keep = lam > (_STATE_RANK_RTOL**2) * lam[-1]
-    w = v * jnp.where(keep, 1.0 / jnp.sqrt(jnp.where(keep, lam, 1.0)), 0.0)[None, :]
-    q = a @ w
-    lam2, v2 = jnp.linalg.eigh(q.T @ q)
-    ok = lam2 > 0.5  # the kept columns are orthonormal to ~1e-8 already; the others are 0
-    q = q @ (v2 * jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, lam2, 1.0)), 0.0)[None, :])
-    return q, keep
+    whitening = v * jnp.where(keep, 1.0 / jnp.sqrt(jnp.where(keep, lam, 1.0)), 0.0)[None, :]
+    offset = -(whitening @ (whitening.T @ (basis.T @ base_residual))) / norms
+    return _Projection(basis, whitening, offset, jnp.sum(keep))
 
 
-def _least_squares(a, q, b):
-    """The minimum-norm `x` of `min ‖a x − b‖` given `Q`, an orthonormal basis of the kept
-    range of `a`: `a x = Q Qᵀ b` solved in that basis, `x = (QᵀA)⁺ Qᵀ b`."""
-    qa = q.T @ a
-    return jnp.linalg.pinv(qa, rtol=1e-12) @ (q.T @ b)
+def _free_responses(phi, c, n_times: int):
+    """`C Φᵏ` for `k = 0..n_times−1`, shape `(n_times, p, n)`, in blocks of `L ≈ √T`:
+    `C Φ^{jL+k} = (C Φᵏ) Φ^{jL}` from two short scans of powers (`k < L`, `j < T/L`) and one
+    batched product, instead of a scan of `T` tiny products (each step's overhead, not its
+    arithmetic, is what a scan over the record would cost)."""
+    n = phi.shape[0]
+    block = max(1, math.isqrt(n_times - 1) + 1)
+    n_blocks = -(-n_times // block)
+    eye = jnp.eye(n, dtype=phi.dtype)
+    phi_block, head = jax.lax.scan(lambda m, _: (m @ phi, m), eye, None, length=block)
+    _, powers = jax.lax.scan(lambda m, _: (m @ phi_block, m), eye, None, length=n_blocks)
+    rows = jnp.einsum("pn,knm->kpm", c, head)
+    out = jnp.einsum("kpn,jnm->jkpm", rows, powers)
+    return out.reshape(n_blocks * block, c.shape[0], n)[:n_times]
 
 
-def _project(basis, r):
-    """`P⊥ r = r − Q Qᵀ r` (columns of `r` too)."""
-    return r - basis @ (basis.T @ r)
+def _project(proj: _Projection, r):
+    """`P⊥ r = r − A W Wᵀ Aᵀ r` (columns of `r` too)."""
+    w = proj.whitening
+    return r - proj.basis @ (w @ (w.T @ (proj.basis.T @ r)))
 
 
 def _vehicle_at(problem: FitProblem, theta):
@@ -276,7 +279,7 @@ def _project_blocks(problem: FitProblem, projections, r):
     """Each run's block of `r` (a vector or the rows of a Jacobian) with its initial-state
     directions projected out."""
     blocks = _split(problem, r)
-    return jnp.concatenate([b if p is None else _project(p[0].basis, b)
+    return jnp.concatenate([b if p is None else _project(p[0], b)
                             for b, p in zip(blocks, projections)])  # fmt: skip
 
 
@@ -317,7 +320,7 @@ def evaluate(problem: FitProblem, theta, with_jacobian: bool) -> Evaluation:
     if not with_jacobian:
         if all(p is not None for p in projections):
             # From equilibrium, projected: no simulation from δ̂ is needed.
-            r = jnp.concatenate([_project(p[0].basis, p[1]) for p in projections])
+            r = jnp.concatenate([_project(p[0], p[1]) for p in projections])
             ok = jnp.all(jnp.stack([p[2] for p in projections]))
             return Evaluation(r, ok, None)
         r, (ok, _) = _raw_residuals(theta, problem, projections)
