@@ -37,12 +37,15 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
     for i, run in enumerate(result.run_names):
         lines += ["", f"run {run}:"]
         channels = result.channels[i]
-        weights = ", ".join(f"{c} × {result.weights.get(c, 1.0):g}" for c in channels)
+        w = [result.weights.get(c, 1.0) for c in channels]
+        weights = (f"{', '.join(channels)} (each over its RMS, equal weights)"
+                   if all(x == 1.0 for x in w) else
+                   ", ".join(f"{c} × {x:g}" for c, x in zip(channels, w)) + " (each over its RMS)")
         window = f"from {result.warmup[i]:g} s (warm-up left out)" if result.warmup[i] else (
             "the whole record")
         band = "" if result.band is None else (
             f", residual spectrum in {result.band[0]:g}–{result.band[1]:g} Hz")
-        lines.append(f"  loss: {weights} (each over its RMS); {window}{band}")
+        lines.append(f"  loss: {weights}; {window}{band}")
         x0 = result.initial_states[i]
         method = result.initial_state_method[i]
         if x0 is None:
@@ -53,10 +56,10 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
         white = result.whiteness[i]
         if white:
             lines.append("  residual whiteness (lag-1 autocorrelation, Ljung–Box p):")
-            lines += _columns(["    channel", "lag-1", "p", ""], [
-                [f"    {c}", f"{w['lag1_autocorrelation']:.3f}", f"{w['ljung_box_p']:.3g}",
+            lines += ["    " + x for x in _columns(["channel", "lag-1", "p", ""], [
+                [c, f"{w['lag1_autocorrelation']:.3f}", f"{w['ljung_box_p']:.3g}",
                  "" if not w["ljung_box_p"] < 0.01 else "not white"]
-                for c, w in white.items()])
+                for c, w in white.items()])]
     return "\n".join(lines)
 
 
@@ -121,22 +124,8 @@ def _plots(folder: Path, result, runs, simulated):
     import matplotlib.pyplot as plt
 
     for run, sim in zip(runs, simulated):
-        n = len(run.channels)
-        fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
+        _channels_plot(folder, run, np.asarray(sim), plt)
         t = np.asarray(run.ts)
-        for ax, name, meas, model in zip(axes[:, 0], run.channels, np.asarray(run.measured).T,
-                                         np.asarray(sim).T):
-            ax.plot(t, meas, lw=0.8, color="0.55", label="measured")
-            ax.plot(t, model, lw=1.0, color="C0", label="fitted model")
-            ax.set_ylabel(f"{name}\n[{run.units[run.channels.index(name)]}]", fontsize=8)
-            ax.grid(alpha=0.3)
-        axes[0, 0].legend(loc="upper right", fontsize=8)
-        axes[-1, 0].set_xlabel("time [s]")
-        fig.suptitle(f"{run.name}: measured vs simulated")
-        fig.tight_layout()
-        fig.savefig(folder / f"{run.name}_channels.png", dpi=110)
-        plt.close(fig)
-
         dt = float(t[1] - t[0])
         freqs = np.fft.rfftfreq(t.size, dt)
         fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -162,6 +151,60 @@ def _plots(folder: Path, result, runs, simulated):
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(folder / "convergence.png", dpi=110)
+    plt.close(fig)
+
+
+# The readable windows of the channels plot: a record at 200 Hz over 20 s is a solid band at
+# page width; a few seconds show each oscillation.
+_WINDOW_S = 2.5
+
+
+def _windows(t: np.ndarray) -> list[tuple[str, int, int]]:
+    """`(title, first, stop)` sample ranges: the whole record, then (for records longer than
+    three windows) a window at the start and one in the middle."""
+    n = t.size
+    out = [("whole record", 0, n)]
+    dt = float(t[1] - t[0])
+    width = int(round(_WINDOW_S / dt)) + 1
+    if n > 3 * width:
+        mid = n // 2 - width // 2
+        out += [("start", 0, width), ("middle", mid, mid + width)]
+    return out
+
+
+def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
+    """Measured against fitted per channel, each with its residual below it, over the whole
+    record and in windows short enough to read."""
+    t = np.asarray(run.ts)
+    measured = np.asarray(run.measured)
+    windows = _windows(t)
+    n = len(run.channels)
+    fig, axes = plt.subplots(2 * n, len(windows), figsize=(5.2 * len(windows), 2.6 * n),
+                             squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": [2, 1] * n})  # fmt: skip
+    for j, name in enumerate(run.channels):
+        unit = run.units[j]
+        for col, (title, lo, hi) in enumerate(windows):
+            ax, res = axes[2 * j, col], axes[2 * j + 1, col]
+            ts = t[lo:hi]
+            ax.plot(ts, sim[lo:hi, j], lw=1.0, color="C0", label="fitted model")
+            ax.plot(ts, measured[lo:hi, j], lw=0.6, color="0.35", alpha=0.7, label="measured")
+            res.plot(ts, measured[lo:hi, j] - sim[lo:hi, j], lw=0.6, color="C3")
+            res.axhline(0.0, color="0.3", lw=0.5)
+            for a in (ax, res):
+                a.grid(alpha=0.3)
+                a.tick_params(labelsize=7)
+            if j == 0:
+                ax.set_title(title, fontsize=9)
+            if col == 0:
+                ax.set_ylabel(f"{name}\n[{unit}]", fontsize=7)
+                res.set_ylabel("residual", fontsize=7)
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    for col in range(len(windows)):
+        axes[-1, col].set_xlabel("time [s]")
+    fig.suptitle(f"{run.name}: measured vs fitted model, and the residual")
+    fig.tight_layout(rect=(0, 0, 1, 0.985))
+    fig.savefig(folder / f"{run.name}_channels.png", dpi=100)
     plt.close(fig)
 
 
