@@ -75,6 +75,21 @@ def test_failed_members_are_nan_and_flagged():
     assert np.isnan(res.metrics["comfort_wk"][1, 0, 0])
 
 
+def test_an_invalid_parameter_set_fails_alone(result):
+    """A negative stiffness among valid sets: its members are NaN and flagged, every other
+    member is what the sweep of the valid sets alone gives."""
+    params = {"k_s": np.array([18000.0, -5000.0, 24000.0]),
+              "b_s": np.array([1200.0, 1500.0, 1800.0])}  # fmt: skip
+    res = bgjax.sweep(build, params, roads(), SPEEDS, layout="quarter_car", chunk_size=3)
+    assert not res.success[1].any() and res.success[[0, 2]].all()
+    assert np.all(np.isnan(res.metrics["comfort_wk"][1]))
+    for name, values in result.metrics.items():
+        np.testing.assert_allclose(res.metrics[name][[0, 2]], values, rtol=1e-12)
+    with pytest.raises(ValueError, match="k_s must be positive"):
+        bgjax.sweep(build, {"k_s": np.array([-1.0]), "b_s": np.array([1.0])}, roads(),
+                    SPEEDS, layout="quarter_car")
+
+
 def test_bad_sweep_input():
     with pytest.raises(ValueError, match="same leading"):
         bgjax.sweep(build, {"k_s": np.ones(2), "b_s": np.ones(3)}, roads(), SPEEDS,

@@ -152,6 +152,21 @@ def _batch_size(tree) -> int:
     return sizes.pop()
 
 
+def _value_checks_pass(vehicle) -> jax.Array:
+    """Whether a (traced) vehicle passes its models' value checks, without raising."""
+    checks = getattr(vehicle, "_value_checks", None)
+    if checks is None:
+        return jnp.asarray(True)
+    # Each check is `(name, [value,] bad, message)`.
+    bad = [jnp.any(c[-2]) for c in checks()]
+    return ~jnp.any(jnp.stack(bad)) if bad else jnp.asarray(True)
+
+
+@eqx.filter_jit
+def _valid_sets(build, params):
+    return jax.vmap(lambda p: _value_checks_pass(build(p)))(params)
+
+
 def sweep(
     build: Callable[[Mapping[str, jax.Array]], object],
     parameters: Mapping[str, jax.typing.ArrayLike],
@@ -187,6 +202,10 @@ def sweep(
     - `simulate_options`: keyword arguments for [`bgjax.simulate`][] (`throw` is always
       `False` here: failures are reported per member in `success`).
 
+    A member whose parameter set the vehicle's value checks reject (a non-positive mass or
+    stiffness, negative damping) or whose simulation fails has NaN metrics and
+    `success = False`; the other members are unaffected.
+
     **Returns:** a [`bgjax.SweepResult`][].
     """
     params = {k: jnp.asarray(v) for k, v in parameters.items()}
@@ -208,12 +227,25 @@ def sweep(
     if chunk_size < 1:
         raise ValueError("chunk_size must be at least 1")
 
+    # Invalid parameter sets (a non-positive stiffness, ...) would stop the whole compiled
+    # chunk at the models' run-time checks: they are simulated with a valid stand-in set and
+    # reported as failed members instead, so that one bad member hides no other result.
+    valid = np.asarray(_valid_sets(build, params))
+    if not valid.any():
+        build(jax.tree.map(lambda x: x[0], params))  # the model's own error, concretely
+        raise ValueError("no parameter set of the sweep is valid")
+    stand_in = int(np.argmax(valid))
+    valid_sets = jnp.asarray(valid)
+
     def member(index):
         i, j, k = index // (n_r * n_s), (index // n_s) % n_r, index % n_s
+        ok = valid_sets[i]
+        i = jnp.where(ok, i, stand_in)
         vehicle = build(jax.tree.map(lambda x: x[i], params))
         road = jax.tree.map(lambda x: x[j], roads)
         inputs = wheel_inputs(road, speeds[k], layout=layout, wheelbase=wheelbase)
         result = simulate(vehicle, inputs, **options)
+        result = eqx.tree_at(lambda r: r.success, result, result.success & ok)
         # A failed member's trajectory may hold inf/NaN; the metrics' own input checks would
         # then stop the whole chunk. Feed them zeros instead and mark the member NaN below.
         clean = jnp.where(result.success, result.outputs, 0.0)
