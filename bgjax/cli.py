@@ -1,7 +1,6 @@
 """The `bgjax` command: a thin face over the library's layers."""
 
 import argparse
-import dataclasses
 import sys
 
 import numpy as np
@@ -76,6 +75,37 @@ _MODELS = {
 }
 _DEFAULT_FREE = {"quarter-car": "k_s,b_s", "half-car": "k_1,k_2,b_1,b_2", "full-car": "k_s,b_s"}
 _SAMPLE_START = 1.3  # the sample fit starts 30 % off the truth (alternately above and below)
+# `bgjax vehicle --model`: the fit's models, and the half car with its nonlinear kinematics
+_TEMPLATES = {**{name: factory for name, (factory, _) in _MODELS.items()},
+              "nonlinear-half-car": "example_nonlinear_half_car"}
+
+
+def _model_name(vehicle) -> str:
+    """The `--model` whose ride data a vehicle fits (the nonlinear half car's are the half
+    car's)."""
+    import bgjax
+
+    for cls, name in ((bgjax.QuarterCar, "quarter-car"), (bgjax.HalfCar, "half-car"),
+                      (bgjax.NonlinearHalfCar, "half-car"), (bgjax.FullCar, "full-car")):
+        if isinstance(vehicle, cls):
+            return name
+    raise _UsageError(f"a {type(vehicle).__name__} is not a vehicle the command line fits")
+
+
+def _start_vehicle(args, default_model: str):
+    """`(vehicle, model name)`: the `--vehicle` file's, or the example car of `--model`; a
+    `--model` that contradicts the file is an error."""
+    import bgjax
+
+    if args.vehicle is None:
+        name = args.model or default_model
+        return getattr(bgjax, _MODELS[name][0])(), name
+    vehicle = bgjax.load_vehicle(args.vehicle)
+    name = _model_name(vehicle)
+    if args.model is not None and args.model != name:
+        raise _UsageError(f"--model {args.model} does not match --vehicle {args.vehicle}, which "
+                          f"holds a {type(vehicle).__name__} (--model {name}); leave --model out")
+    return vehicle, name
 
 
 def _parse_free(text: str) -> dict:
@@ -101,18 +131,15 @@ def _parse_free(text: str) -> dict:
 def _check_free(model, model_name: str, paths, option: str) -> None:
     """Each path names a numeric parameter of the model; else an error listing those it has
     (checked here, before any progress bar, so that the error is the only line printed)."""
-    from bgjax._identify._parameters import resolve_path
+    import bgjax
 
+    known = bgjax.parameter_paths(model)
     for path in paths:
-        try:
-            np.asarray(resolve_path(path)(model), dtype=float)
+        if path in known:
             continue
-        except (AttributeError, IndexError, TypeError, ValueError):
-            pass
-        names, parts = [], []
-        for field in dataclasses.fields(model):
-            value = getattr(model, field.name)
-            (names if hasattr(value, "dtype") else parts).append(field.name)
+        names = [p for p in known if "." not in p and "[" not in p]
+        parts = list(dict.fromkeys(p.split(".")[0].split("[")[0] for p in known
+                                   if p not in names))
         into = f", or a path into {', '.join(parts)}" if parts else ""
         raise _UsageError(
             f"{option}: {path!r} is not a parameter of the {model_name} model "
@@ -120,25 +147,28 @@ def _check_free(model, model_name: str, paths, option: str) -> None:
         )
 
 
-def _check_layout(data, runs, model_name: str) -> None:
-    """Every run has the wheel layout of `--model`; else an error naming the file, the layout
-    it holds and the `--model` that fits it (`bgjax.fit` would only see foreign channels, or
-    for a half car's channels in a full car's fit, road inputs of the wrong shape)."""
-    from bgjax._identify._files import _data_files, _layout_of
+def _check_layout(data, model_name: str) -> None:
+    """The ride data have the wheel layout of `--model`; else an error naming the file, the
+    layout it holds and the `--model` that fits it (`bgjax.fit` would only see foreign
+    channels, or for a half car's channels in a full car's fit, road inputs of the wrong
+    shape)."""
+    from pathlib import Path
+
+    import bgjax
 
     layout = _MODELS[model_name][1]
-    for file, run in zip(_data_files(data), runs):
-        held = _layout_of(run)
-        if held != layout:
-            fits = next(name for name, (_, spec) in _MODELS.items() if spec == held)
-            raise _UsageError(
-                f"{file}: the file holds {held!r} ride data, which --model {model_name} does "
-                f"not fit (it needs {layout!r}); pass --model {fits}"
-            )
+    held = bgjax.ride_data_layout(data)
+    if held != layout:
+        fits = next(name for name, (_, spec) in _MODELS.items() if spec == held)
+        what = "folder" if Path(data).is_dir() else "file"
+        raise _UsageError(
+            f"{data}: the {what} holds {held!r} ride data, which --model {model_name} does "
+            f"not fit (it needs {layout!r}); pass --model {fits}"
+        )
 
 
-def _read_starts(path: str, model, model_name: str) -> dict:
-    """The `--start` file: a JSON object from parameter path to a number (or a list)."""
+def _read_starts(path: str, free_paths) -> dict:
+    """The `--start` file: a JSON object from free parameter path to a number (or a list)."""
     import json
     from pathlib import Path
 
@@ -150,7 +180,13 @@ def _read_starts(path: str, model, model_name: str) -> dict:
     if not isinstance(starts, dict):
         raise _UsageError(f"{path}: the start values must be a JSON object "
                           '{"parameter": value, ...}')
-    _check_free(model, model_name, starts, f"--start {path}")
+    for name in starts:
+        if name not in free_paths:
+            raise _UsageError(
+                f"--start {path}: {name!r} is not a free parameter (--free "
+                f"{','.join(free_paths)}); the values of the other parameters belong in a "
+                "vehicle file (--vehicle; `bgjax vehicle` writes one to start from)"
+            )
     return starts
 
 
@@ -161,13 +197,9 @@ def fit_command(args: argparse.Namespace) -> int:
     import warnings
     from pathlib import Path
 
-    import equinox as eqx
-    import jax.numpy as jnp
     from tqdm.auto import tqdm
 
     import bgjax
-    from bgjax._identify._parameters import ParameterSpace, resolve_path
-    from bgjax._identify._report import format_table, write_fit_report
 
     # Everything the command line names is checked before the fit starts, and nothing is
     # written before the report, which goes into place whole: a failed run leaves no folder.
@@ -178,27 +210,32 @@ def fit_command(args: argparse.Namespace) -> int:
     if args.data is None:
         data_dir = Path(bgjax.__file__).resolve().parent / "data"
         record = json.loads((data_dir / "sample_ride_truth.json").read_text())
-        data, model_name = data_dir / "sample_ride", record["model"]
-        free = args.free or ",".join(record["free"])
+        data, sample_model = data_dir / "sample_ride", record["model"]
         truth = record["truth"]
+        model, model_name = _start_vehicle(args, sample_model)
+        if model_name != sample_model:
+            raise _UsageError(f"the sample dataset is {sample_model} ride data, which a "
+                              f"{type(model).__name__} (--model {model_name}) does not fit; "
+                              "give ride data to fit")
+        free = args.free or ",".join(record["free"])
         print(f"No data given: fitting the sample dataset ({data.name}), a {model_name} with "
               f"known parameters.")
     else:
-        data, model_name = Path(args.data), args.model
+        data = Path(args.data)
+        model, model_name = _start_vehicle(args, "full-car")
         free = args.free or _DEFAULT_FREE[model_name]
     try:
         runs = bgjax.load_ride_data(data)
     except ImportError as error:  # an MDF4 file without the optional extra: says which
         raise _UsageError(str(error)) from error
-    _check_layout(data, runs, model_name)
-    factory, layout = _MODELS[model_name]
-    model = getattr(bgjax, factory)()
+    _check_layout(data, model_name)
+    layout = _MODELS[model_name][1]
     free_spec = _parse_free(free)
     free_paths = list(free_spec)
     _check_free(model, model_name, free_paths, "--free")
     if args.start:
-        starts = _read_starts(args.start, model, model_name)
-    elif truth is not None:
+        starts = _read_starts(args.start, free_paths)
+    elif truth is not None and args.vehicle is None:
         starts = {p: truth[p] * (_SAMPLE_START if i % 2 == 0 else 1 / _SAMPLE_START)
                   for i, p in enumerate(free_paths) if p in truth}
         for p, bounds in free_spec.items():  # keep the start inside its bounds
@@ -207,16 +244,12 @@ def fit_command(args: argparse.Namespace) -> int:
                                 bounds[1] - 0.05 * (bounds[1] - bounds[0]))
     else:
         starts = {}
-    for path, value in starts.items():
-        getter = resolve_path(path)
-        shape = jnp.shape(getter(model))
-        try:
-            value = jnp.broadcast_to(jnp.asarray(value, float), shape)
-        except (TypeError, ValueError):
-            raise _UsageError(f"--start {args.start}: the start value of {path!r} must be a "
-                              f"number (or an array of shape {shape}), got {value!r}") from None
-        model = eqx.tree_at(getter, model, value)
-    ParameterSpace(model, free_spec)  # bounds, repeats and start values, as the fit checks them
+    try:
+        model = bgjax.with_parameters(model, starts)
+    except ValueError as error:
+        where = f"--start {args.start}" if args.start else "the start values"
+        raise _UsageError(f"{where}: {error}") from None
+    bgjax.ParameterSpace(model, free_spec)  # bounds, repeats and start values, as the fit does
     bar = tqdm(total=args.max_steps, desc="fit", unit="it", leave=False)
 
     def progress(step, loss):
@@ -235,10 +268,12 @@ def fit_command(args: argparse.Namespace) -> int:
         print(f"warning: {w.message}", file=sys.stderr)
     simulated = result.simulate(runs)  # each run from the initial state the fit found
     print(f"{result.reason} after {result.n_steps} iterations; loss {result.loss:.6g}")
-    print(format_table(result, bgjax.PARAMETER_UNITS, truth))
-    write_fit_report(out, result, runs, simulated, units=bgjax.PARAMETER_UNITS, truth=truth,
-                     force=args.force,
-                     extra={"model": model_name, "data": str(data), "layout": layout})
+    print(bgjax.format_fit_table(result, bgjax.PARAMETER_UNITS, truth))
+    extra = {"model": model_name, "data": str(data), "layout": layout}
+    if args.vehicle is not None:
+        extra["vehicle"] = str(args.vehicle)
+    bgjax.write_fit_report(out, result, runs, simulated, units=bgjax.PARAMETER_UNITS,
+                           truth=truth, force=args.force, extra=extra)
     print(f"report written to {out}/ (result.json, table.txt, plots)")
     return 0 if result.converged else 1
 
@@ -252,14 +287,15 @@ def design_command(args: argparse.Namespace) -> int:
     import numpy as np
 
     import bgjax
-    from bgjax._identify._parameters import ParameterSpace
 
     # as for `fit`: the command line is checked first, and the report is written whole or not
     out = Path(args.out)
     if out.exists() and not args.force:
         raise _UsageError(f"output folder {out} exists; pass --force to replace it")
-    factory, _ = _MODELS[args.model]
-    vehicle = getattr(bgjax, factory)()
+    vehicle, model_name = _start_vehicle(args, "quarter-car")
+    if isinstance(vehicle, bgjax.NonlinearHalfCar):
+        raise _UsageError(f"--vehicle {args.vehicle}: design works on the linear models "
+                          "(QuarterCar, HalfCar, FullCar), not on a NonlinearHalfCar")
     classes = [c.strip().upper() for c in args.road_classes.split(",") if c.strip()]
     if not classes or any(len(c) != 1 or c not in "ABCDEFGH" for c in classes):
         raise _UsageError(f"--road-classes must be ISO 8608 classes A to H, comma-separated, "
@@ -269,18 +305,20 @@ def design_command(args: argparse.Namespace) -> int:
     except ValueError:
         raise _UsageError(f"--speeds must be comma-separated numbers [m/s], got "
                           f"{args.speeds!r}") from None
-    free = _parse_free(args.free or _DEFAULT_FREE[args.model])
-    _check_free(vehicle, args.model, free, "--free")
-    ParameterSpace(vehicle, free)
+    free = _parse_free(args.free or _DEFAULT_FREE[model_name])
+    _check_free(vehicle, model_name, free, "--free")
+    bgjax.ParameterSpace(vehicle, free)
     roads = [bgjax.iso8608_profile(jax.random.key(i), length=args.road_length, spacing=0.05,
                                    road_class=c, tracks=bgjax.IndependentTracks())
              for i, c in enumerate(classes)]
+    # the rear wheels follow the front ones over the vehicle's own wheelbase
+    wheelbase = float(vehicle.a + vehicle.b) if isinstance(vehicle, bgjax.FullCar) else None
     kw = dict(
         free=free,
         limits={"working_space_rms": args.max_working_space,
                 "tyre_load_ratio": args.max_tyre_load},
         steps=args.steps, road_labels=[f"class {c}" for c in classes],
-        wheelbase=2.6 if args.model == "full-car" else None,
+        wheelbase=wheelbase,
     )
     result = bgjax.design(vehicle, roads, speeds, progress=True, **kw)
     print(result.format_table())
@@ -290,11 +328,38 @@ def design_command(args: argparse.Namespace) -> int:
                                    weights=np.linspace(0.0, 1.0, args.pareto_points),
                                    progress=True, **kw)
         print(front.format_table())
-    bgjax.write_design_report(out, result, front, force=args.force,
-                              extra={"model": args.model, "road_classes": classes,
-                                     "speeds": speeds})
+    extra = {"model": model_name, "road_classes": classes, "speeds": speeds}
+    if args.vehicle is not None:
+        extra["vehicle"] = str(args.vehicle)
+    bgjax.write_design_report(out, result, front, force=args.force, extra=extra)
     print(f"report written to {out}/")
     return 0 if result.satisfied else 1
+
+
+def vehicle_command(args: argparse.Namespace) -> int:
+    """Write a vehicle file to start from: the example car of `--model`, every parameter with
+    its value, unit and meaning."""
+    _enable_x64()
+    from pathlib import Path
+
+    import bgjax
+
+    if args.suspensions != "direct" and args.model != "full-car":
+        raise _UsageError(f"--suspensions {args.suspensions} is for --model full-car; the "
+                          f"{args.model}'s geometry is part of its parameters")
+    factory = getattr(bgjax, _TEMPLATES[args.model])
+    vehicle = factory(args.suspensions) if args.model == "full-car" else factory()
+    description = (f"bgjax vehicle file: the example {args.model} (bgjax vehicle --model "
+                   f"{args.model}); edit the values, in SI units, to describe your own car")
+    if args.out is None:
+        sys.stdout.write(bgjax.vehicle_to_json(vehicle, description=description))
+        return 0
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise _UsageError(f"{out} exists; pass --force to replace it")
+    bgjax.save_vehicle(out, vehicle, overwrite=args.force, description=description)
+    print(f"vehicle file written to {out}")
+    return 0
 
 
 # The errors that a user's input causes, reported in one line with exit status 2. ValueError
@@ -343,11 +408,17 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("fit", parents=[common], help="fit suspension parameters to ride data")
     p.add_argument("data", nargs="?", default=None,
                    help="ride-data file or folder (default: the package's sample dataset)")
-    p.add_argument("--model", choices=sorted(_MODELS), default="full-car")
+    p.add_argument("--model", choices=sorted(_MODELS), default=None,
+                   help="the model whose ride data DATA holds (default: the --vehicle file's "
+                        "model, else full-car)")
+    p.add_argument("--vehicle", default=None,
+                   help="vehicle file (JSON or TOML) to start from, instead of the example car "
+                        "of --model (`bgjax vehicle` writes one)")
     p.add_argument("--free", default=None,
                    help="comma-separated parameters to fit, optionally with bounds: "
                         "k_1,b_1,alpha=0.1:1.5")
-    p.add_argument("--start", default=None, help="JSON file of start values")
+    p.add_argument("--start", default=None,
+                   help="JSON file of start values of free parameters {\"k_s\": 25000, ...}")
     p.add_argument("--initial-state", choices=("estimate", "equilibrium"), default="estimate",
                    help="what each run starts from: 'estimate' (default): an unknown state, "
                         "estimated per run; 'equilibrium': static equilibrium on the road "
@@ -359,7 +430,11 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=fit_command)
     p = sub.add_parser("design", parents=[common],
                        help="optimise suspension parameters for ride comfort")
-    p.add_argument("--model", choices=sorted(_MODELS), default="quarter-car")
+    p.add_argument("--model", choices=sorted(_MODELS), default=None,
+                   help="default: the --vehicle file's model, else quarter-car")
+    p.add_argument("--vehicle", default=None,
+                   help="vehicle file (JSON or TOML) to start from, instead of the example car "
+                        "of --model")
     p.add_argument("--free", default=None, help="comma-separated parameters (with lo:hi)")
     p.add_argument("--road-classes", default="B,C,D", help="ISO 8608 classes, e.g. B,C,D")
     p.add_argument("--road-length", type=float, default=100.0, help="metres per road")
@@ -374,6 +449,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="bgjax-design")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=design_command)
+    p = sub.add_parser("vehicle", parents=[common],
+                       help="write a vehicle file to start from (every parameter, unit and "
+                            "meaning)")
+    p.add_argument("--model", choices=sorted(_TEMPLATES), default="full-car",
+                   help="the model whose example car the template holds (default: full-car)")
+    p.add_argument("--suspensions", choices=("direct", "swing-axle", "double-wishbone"),
+                   default="direct", help="the full car's corner modules (default: direct)")
+    p.add_argument("--out", default=None,
+                   help="file to write (.json; default: standard output)")
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.set_defaults(func=vehicle_command)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

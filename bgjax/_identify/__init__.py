@@ -6,6 +6,7 @@ from ._files import (
     RideDataError as RideDataError,
     load_ride_data as load_ride_data,
     ride_data_columns as ride_data_columns,
+    ride_data_layout as ride_data_layout,
     save_ride_data as save_ride_data,
 )
 from ._fit import (
@@ -13,4 +14,13 @@ from ._fit import (
     IdentifiabilityWarning as IdentifiabilityWarning,
     fit as fit,
 )
-from ._parameters import ParameterSpace as ParameterSpace
+from ._parameters import (
+    ParameterSpace as ParameterSpace,
+    parameter_paths as parameter_paths,
+    with_parameters as with_parameters,
+)
+from ._report import format_table as format_table, write_fit_report as write_fit_report
+
+#: The fit report's table as text: `format_fit_table(result, units, truth=None)`; the public
+#: name of `format_table`, which is the name the fit report's own module keeps.
+format_fit_table = format_table

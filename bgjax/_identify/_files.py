@@ -16,7 +16,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from .._io import write_atomically as _write_atomically
 from .._models import CORNERS, STANDARD_GRAVITY
 from .._roads import RoadProfile, WheelInputs, wheel_inputs
 from ._data import RideRun
@@ -34,6 +34,7 @@ __all__ = [
     "RideDataError",
     "load_ride_data",
     "ride_data_columns",
+    "ride_data_layout",
     "save_ride_data",
 ]
 
@@ -156,6 +157,67 @@ def ride_data_columns(layout: str) -> dict[str, str]:
     columns.update({name: "m" for name in (*spec.road_columns, *profile)})
     columns.update({name: _si_unit(kind) for name, kind in spec.channels.items()})
     return columns
+
+
+def ride_data_layout(path: str | os.PathLike | Sequence[str | os.PathLike]) -> str:
+    """The wheel layout that ride-data files hold, read from their metadata alone (the data
+    tables are not read, so a file's other faults are left to `load_ride_data`).
+
+    **Arguments:**
+
+    - `path`: a data file, a directory of them or a sequence of data files, as for
+        [`bgjax.load_ride_data`][].
+
+    **Returns:**
+
+    `"quarter_car"`, `"roll_half_car"` or `"full_car"`: the layout every file holds.
+
+    **Raises:**
+
+    `RideDataError` naming the file whose metadata is missing or malformed, whose layout is
+    unknown, or (for several files) whose layout differs from the first file's.
+    """
+    first: tuple[Path, str] | None = None
+    for file in _data_files(path):
+        meta, meta_path = _metadata_of(file)
+        layout = meta["layout"]
+        if not isinstance(layout, str) or layout not in _LAYOUTS:
+            raise RideDataError(
+                meta_path, f"unknown 'layout' {layout!r}; choose one of {sorted(_LAYOUTS)}."
+            )
+        if first is None:
+            first = (file, layout)
+        elif layout != first[1]:
+            raise RideDataError(
+                file,
+                f"holds {layout!r} ride data, but {first[0].name} holds {first[1]!r}: the "
+                "files hold more than one layout.",
+            )
+    return first[1]
+
+
+def _metadata_of(path: Path) -> tuple[dict[str, Any], Path]:
+    """`(metadata, where it was read)` of one data file, without reading its table."""
+    sidecar = path.with_suffix(".json")
+    if path.suffix.lower() == ".npz":
+        array = None
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                array = archive["metadata"] if "metadata" in archive.files else None
+            readable = array is None or (array.shape == () and array.dtype.kind == "U")
+        except Exception:  # numpy raises several types for a file that is no NPZ
+            readable = False
+        # what the quick look cannot read, the full reader rejects with the reason
+        embedded = (None if array is None else str(array)) if readable else _read_npz(path)[1]
+        if embedded is not None:
+            if sidecar.exists():
+                raise RideDataError(
+                    path,
+                    f"holds its metadata in the array 'metadata' and has a sidecar "
+                    f"{sidecar.name} as well; keep one of them.",
+                )
+            return _parse_metadata(path, embedded), path
+    return _read_sidecar(path, sidecar), sidecar
 
 
 def _si_unit(quantity: str) -> str:
@@ -985,32 +1047,3 @@ def _layout_of(run: RideRun) -> str:
         f"run {run.name!r}: wheels {run.road.wheel_names} match no ride-data layout "
         f"({', '.join(f'{n}: {s.wheel_names}' for n, s in _LAYOUTS.items())})."
     )
-
-
-def _write_atomically(target: Path, content: bytes, overwrite: bool) -> None:
-    fd, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as file:
-            file.write(content)
-            file.flush()
-            os.fsync(file.fileno())
-        os.chmod(temporary, 0o644)  # mkstemp's 0600 is meant for secrets, not data
-        if overwrite:
-            os.replace(temporary, target)
-            return
-        try:
-            # a hard link fails if the target appeared meanwhile: never clobber a file
-            os.link(temporary, target)
-        except FileExistsError:
-            raise FileExistsError(
-                f"{target} exists; refusing to overwrite it (pass overwrite=True)."
-            ) from None
-        except OSError:  # a file system without hard links
-            if target.exists():
-                raise FileExistsError(
-                    f"{target} exists; refusing to overwrite it (pass overwrite=True)."
-                ) from None
-            os.replace(temporary, target)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)

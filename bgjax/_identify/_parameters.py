@@ -7,6 +7,7 @@ bounds are imposed by reparameterisation, never by clipping: a positive paramete
 `p = p_ref + θ·scale`.
 """
 
+import dataclasses
 import re
 from collections.abc import Mapping, Sequence
 
@@ -15,7 +16,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["FreeParameter", "ParameterSpace", "resolve_path"]
+from .._models._files import _rebuilt, runtime_message
+from .._types import ArrayLike
+
+__all__ = ["FreeParameter", "ParameterSpace", "parameter_paths", "resolve_path",
+           "with_parameters"]
 
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
 
@@ -45,6 +50,91 @@ def resolve_path(path: str):
     return get
 
 
+def parameter_paths(vehicle: eqx.Module) -> tuple[str, ...]:
+    """Every numeric parameter of a vehicle, by the path that [`bgjax.fit`][]'s `free`,
+    [`bgjax.design`][]'s `free` and [`bgjax.with_parameters`][] name it with.
+
+    **Arguments:**
+
+    - `vehicle`: a vehicle (any equinox module tree of arrays).
+
+    **Returns:**
+
+    The paths in field order, nested modules included: `("m_s", "I_xx", ...,
+    "suspensions[0].geometry.r1", ...)`. An array is one parameter (a full car's `k_s` holds
+    all four corners); a field that is `None` (a double wishbone's `guess`) is left out.
+    """
+    out: list[str] = []
+
+    def walk(node, path):
+        if hasattr(node, "dtype"):
+            out.append(path)
+        elif isinstance(node, eqx.Module):
+            for field in dataclasses.fields(node):
+                if not field.metadata.get("static", False):
+                    walk(getattr(node, field.name), f"{path}.{field.name}" if path else field.name)
+        elif isinstance(node, list | tuple):
+            for i, item in enumerate(node):
+                walk(item, f"{path}[{i}]")
+
+    walk(vehicle, "")
+    return tuple(out)
+
+
+def with_parameters(vehicle: eqx.Module, values: Mapping[str, ArrayLike]) -> eqx.Module:
+    """The vehicle with some parameters set by path, checked as its constructor checks them.
+
+    `eqx.tree_at` replaces a leaf and nothing else; this also broadcasts each value to the
+    parameter's shape and dtype (a number sets every corner of a full car's `k_s`), and builds
+    the vehicle again through its constructors, so a value that the model refuses (a negative
+    mass, a link length of zero) is an error here and not a wrong result later.
+
+    **Arguments:**
+
+    - `vehicle`: a [`bgjax.QuarterCar`][], [`bgjax.HalfCar`][], [`bgjax.FullCar`][] or
+        [`bgjax.NonlinearHalfCar`][].
+    - `values`: path -> value, paths as [`bgjax.parameter_paths`][] lists them (`"k_s"`,
+        `"suspensions[0].geometry.r4"`); a value is a number or an array of the parameter's
+        shape.
+
+    **Returns:**
+
+    A new vehicle; `vehicle` is unchanged.
+
+    **Raises:**
+
+    `ValueError` naming the path: not a parameter of the vehicle, a value of the wrong type or
+    shape, or a value the model refuses.
+    """
+    if not isinstance(values, Mapping):
+        raise ValueError(f"values must map parameter paths to values, got {values!r}")
+    if not values:
+        return vehicle
+    known = parameter_paths(vehicle)
+    getters, new = [], []
+    for path, value in values.items():
+        if path not in known:
+            raise ValueError(f"{path!r} is not a parameter of the {type(vehicle).__name__}; "
+                             f"its parameters are {', '.join(known)}")
+        getter = resolve_path(path)
+        old = getter(vehicle)
+        try:
+            value = jnp.broadcast_to(jnp.asarray(value, dtype=old.dtype), old.shape)
+        except (TypeError, ValueError):
+            raise ValueError(f"the value of {path!r} must be a number or an array of shape "
+                             f"{old.shape}, got {value!r}") from None
+        getters.append(getter)
+        new.append(value)
+    changed = eqx.tree_at(lambda m: [g(m) for g in getters], vehicle, new)
+    try:
+        return _rebuilt(changed)
+    except ValueError as error:
+        raise ValueError(f"setting {', '.join(map(repr, values))}: {error}") from None
+    except eqx.EquinoxRuntimeError as error:  # a geometry that no longer assembles
+        raise ValueError(f"setting {', '.join(map(repr, values))}: "
+                         f"{runtime_message(error)}") from None
+
+
 class FreeParameter(eqx.Module):
     """One free parameter (or array of them) and its transform.
 
@@ -63,7 +153,25 @@ class FreeParameter(eqx.Module):
 
 class ParameterSpace(eqx.Module):
     """The map between an unconstrained vector θ and a vehicle's free parameters (paths,
-    transforms and bounds are static; the reference values are array leaves)."""
+    transforms and bounds are static; the reference values are array leaves), as
+    [`bgjax.fit`][] and [`bgjax.design`][] build it.
+
+    Positive parameters are `p = exp(θ)·p_ref`, bounded ones `p = lo + (hi − lo)·sigmoid(θ)`,
+    others `p = p_ref + θ·max(|p_ref|, 1)`, with `p_ref` the vehicle's value (the start).
+    Building one checks `free` as a fit does, which makes it a cheap check of a command line.
+
+    **Arguments:**
+
+    - `model`: the vehicle, holding the start values.
+    - `free`: the free parameters' paths ([`bgjax.parameter_paths`][]), as a sequence, a
+        comma-separated string, or a mapping path -> `(lo, hi)` bounds or `None`.
+
+    **Raises:**
+
+    `ValueError`: a path that is not a field of the vehicle, a non-finite start value, bounds
+    that are not a pair `lo < hi` or that do not hold the start value, a repeated path, or no
+    free parameter at all.
+    """
 
     parameters: tuple[FreeParameter, ...]
     sizes: tuple[int, ...] = eqx.field(static=True)

@@ -1,5 +1,12 @@
-"""Linear ride models: the junction-structure core, the quarter car, the full car, modes."""
+"""Ride models: the junction-structure core, the quarter, half and full cars, the nonlinear
+half car, modes, presets and vehicle files."""
 
+from ._files import (
+    VehicleFileError as VehicleFileError,
+    load_vehicle as load_vehicle,
+    save_vehicle as save_vehicle,
+    vehicle_to_json as vehicle_to_json,
+)
 from ._full_car import CORNERS as CORNERS, FullCar as FullCar
 from ._half_car import HalfCar as HalfCar
 from ._linear import (
@@ -21,6 +28,7 @@ from ._presets import (
     PARAMETER_UNITS as PARAMETER_UNITS,
     example_full_car as example_full_car,
     example_half_car as example_half_car,
+    example_nonlinear_half_car as example_nonlinear_half_car,
     example_quarter_car as example_quarter_car,
 )
 from ._quarter_car import QuarterCar as QuarterCar
