@@ -31,7 +31,7 @@ def qc_run(seed=0):
                          ("sprung_acceleration", "suspension_deflection"), seed=seed)
 
 
-def test_quarter_car_stiffness_and_damping_are_recovered():
+def test_quarter_car_stiffness_and_damping_are_recovered(tmp_path):
     run = qc_run()
     start = bgjax.QuarterCar(**dict(QC, k_s=14000.0, b_s=2100.0))
     res = fit(start, run, free=["k_s", "b_s"])
@@ -42,6 +42,17 @@ def test_quarter_car_stiffness_and_damping_are_recovered():
     assert res.history[-1] < res.history[0] and len(res.history) == res.n_steps + 1
     np.testing.assert_allclose(res.model.k_s, res.estimate[0])
     np.testing.assert_allclose(np.diag(res.correlation), 1.0)
+
+    # The report: written atomically, the fitted car as a vehicle file, never replaced
+    # without force, and a folder left aside by an earlier crash does not block force.
+    out = tmp_path / "report"
+    bgjax.write_fit_report(out, res, [run], res.simulate([run]), units=bgjax.PARAMETER_UNITS)
+    assert bgjax.load_vehicle(out / "vehicle.json").k_s == res.model.k_s
+    with pytest.raises(FileExistsError, match="force=True"):
+        bgjax.write_fit_report(out, res, [run], res.simulate([run]), units={})
+    (tmp_path / ".report.old").mkdir()
+    bgjax.write_fit_report(out, res, [run], res.simulate([run]), units={}, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".report.old", "report"]
 
 
 def test_full_car_eight_parameters_from_forty_percent_off():

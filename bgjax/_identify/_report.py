@@ -211,24 +211,43 @@ def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
 def write_fit_report(out: str | os.PathLike, result, runs, simulated, *, units: dict,
                      truth: dict | None = None, force: bool = False,
                      extra: dict | None = None) -> Path:
-    """Write `result.json`, `table.txt` and the plots into `out`, atomically: everything goes
-    into a fresh folder beside `out`, which then replaces it. An existing `out` is kept unless
-    `force` is given."""
+    """Write a fit's report into the folder `out`, atomically: `result.json`, `table.txt`,
+    the plots, and `vehicle.json`, the fitted vehicle as a vehicle file
+    ([`bgjax.load_vehicle`][] reads it, e.g. to design from the fitted car).
+
+    Everything goes into a fresh folder beside `out`, which then replaces it; the folder it
+    replaces is moved aside under a fresh name first and removed last, so an interrupted
+    write leaves the old report or the new one, never a mix. An existing `out` is kept unless
+    `force` is given.
+
+    **Arguments:** `result` (a [`bgjax.FitResult`][]), `runs` (its runs), `simulated` (the
+    fitted channels per run, [`bgjax.FitResult.simulate`][]), `units` (parameter name → unit,
+    e.g. `bgjax.PARAMETER_UNITS`), `truth` (optional known values, shown beside the fit),
+    `force`, `extra` (more entries for `result.json`).
+
+    **Returns:** the folder written."""
+    from .._models import save_vehicle
+
     out = Path(out)
     if out.exists() and not force:
-        raise FileExistsError(f"output folder {out} exists; pass --force to replace it")
+        raise FileExistsError(f"output folder {out} exists; pass force=True (--force on the "
+                              "command line) to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         (tmp / "result.json").write_text(
             json.dumps(_record(result, units, truth, extra or {}), indent=2) + "\n")
         (tmp / "table.txt").write_text(format_table(result, units, truth) + "\n")
+        save_vehicle(tmp / "vehicle.json", result.model,
+                     description="fitted by bgjax.fit")  # fmt: skip
         _plots(tmp, result, runs, simulated)
         if out.exists():
-            old = out.with_name(f".{out.name}.old")
+            # A fresh name: a fixed one left behind by a crash would block every later force.
+            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            old = aside / out.name
             os.replace(out, old)
             os.replace(tmp, out)
-            shutil.rmtree(old)
+            shutil.rmtree(aside, ignore_errors=True)
         else:
             os.replace(tmp, out)
     except BaseException:
