@@ -1,6 +1,7 @@
 """The `bgjax` command: a thin face over the library's layers."""
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -29,17 +30,16 @@ def kinematics(args: argparse.Namespace) -> int:
     """A_m of both suspensions at a default pose, checked against autodiff."""
     _enable_x64()
     import jax
-    import jax.numpy as jnp
 
     import bgjax
 
     axle = bgjax.SwingAxle(r1=0.25, r2=0.20, r4=0.40)
-    L, E, G_z = jnp.array([0.25, 0.45]), jnp.array([0.0, 0.0]), jnp.asarray(0.02)
-    st = axle.solve_position(L, E, G_z)
-    a_sa = axle.kinematic_matrix(st)
-    x = jnp.concatenate([L, E, G_z[None]])
-    jac = jax.jacfwd(lambda y: axle.position_outputs(y[0:2], y[2:4], y[4]))(x)
-    err_sa = float(jnp.max(jnp.abs(a_sa - jac)))
+    dw = bgjax.DoubleWishbone(r1=0.25, r2=0.20, r4=0.40, r5=0.30, r7=0.10, r8=0.30414,
+                              rho4=-1.7359)
+    # Both mechanisms in one compiled program: eagerly, each small operation would be a
+    # program of its own (compiled, and looked up in the cache, one by one).
+    (st, a_sa, err_sa), (st_dw, a_dw, err_dw) = jax.jit(_kinematic_checks)(axle, dw)
+    err_sa, err_dw = float(err_sa), float(err_dw)
     print("Swing axle (r1 = 0.25, r2 = 0.20, r4 = 0.40 m), L = (0.25, 0.45), E = (0, 0), "
           "G_z = 0.02 m")
     print(f"  pose: beta5 = {float(st.beta5):.5f}, beta6 = {float(st.beta6):.5f}, "
@@ -47,25 +47,36 @@ def kinematics(args: argparse.Namespace) -> int:
     print("  A_m (eq. 4.37), by loop elimination:")
     print(_format_matrix(a_sa, axle.output_names, axle.input_names))
     print(f"  max |A_m - jacfwd(position kinematics)| = {err_sa:.2e}\n")
-
-    dw = bgjax.DoubleWishbone(r1=0.25, r2=0.20, r4=0.40, r5=0.30, r7=0.10, r8=0.30414,
-                              rho4=-1.7359)
-    J, R_z = jnp.array([0.05, 0.30]), jnp.asarray(0.02)
-    st = dw.solve_position(J, L, E, R_z)
-    a_dw = dw.kinematic_matrix(st)
-    x = jnp.concatenate([J, L, E, R_z[None]])
-    jac = jax.jacfwd(lambda y: dw.position_outputs(y[0:2], y[2:4], y[4:6], y[6]))(x)
-    err_dw = float(jnp.max(jnp.abs(a_dw - jac)))
     print("Double wishbone (r5 = 0.30, r7 = 0.10, r8 = 0.304 m, rho4 = -1.736 rad), "
           "J = (0.05, 0.30), R_z = 0.02 m")
-    print(f"  pose: beta5 = {float(st.beta5):.5f}, beta7 = {float(st.beta7):.5f}, "
-          f"beta8 = {float(st.beta8):.5f}, R_y = {float(st.R_y):.5f}")
+    print(f"  pose: beta5 = {float(st_dw.beta5):.5f}, beta7 = {float(st_dw.beta7):.5f}, "
+          f"beta8 = {float(st_dw.beta8):.5f}, R_y = {float(st_dw.R_y):.5f}")
     print("  A_m (eq. 4.44), by loop elimination:")
     print(_format_matrix(a_dw, dw.output_names, dw.input_names))
     print(f"  max |A_m - jacfwd(position kinematics)| = {err_dw:.2e}")
     ok = err_sa < 1e-10 and err_dw < 1e-10
     print("\nA_m equals the Jacobian of the position kinematics:", "yes" if ok else "NO")
     return 0 if ok else 1
+
+
+def _kinematic_checks(axle, dw):
+    """Per mechanism `(pose, A_m, max |A_m − jacfwd(position kinematics)|)` at the default
+    poses of `bgjax kinematics`."""
+    import jax
+    import jax.numpy as jnp
+
+    L, E, G_z = jnp.array([0.25, 0.45]), jnp.array([0.0, 0.0]), jnp.asarray(0.02)
+    st = axle.solve_position(L, E, G_z)
+    a_sa = axle.kinematic_matrix(st)
+    x = jnp.concatenate([L, E, G_z[None]])
+    jac = jax.jacfwd(lambda y: axle.position_outputs(y[0:2], y[2:4], y[4]))(x)
+    J, R_z = jnp.array([0.05, 0.30]), jnp.asarray(0.02)
+    st_dw = dw.solve_position(J, L, E, R_z)
+    a_dw = dw.kinematic_matrix(st_dw)
+    x = jnp.concatenate([J, L, E, R_z[None]])
+    jac_dw = jax.jacfwd(lambda y: dw.position_outputs(y[0:2], y[2:4], y[4:6], y[6]))(x)
+    return ((st, a_sa, jnp.max(jnp.abs(a_sa - jac))),
+            (st_dw, a_dw, jnp.max(jnp.abs(a_dw - jac_dw))))  # fmt: skip
 
 
 _MODELS = {
@@ -391,6 +402,52 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message} (see {self.prog} --help)\n")
 
 
+def run() -> int:
+    """The `bgjax` program (the console script and `python -m bgjax`): the process-wide
+    settings of [`configure_process`][], then [`main`][]."""
+    configure_process()
+    return main()
+
+
+def configure_process(cache_dir: str | None = None) -> str | None:
+    """Process-wide settings for the command line, which a library must not make on import.
+
+    - JAX's persistent compilation cache, so that a second run with the same shapes loads
+      its compiled programs instead of compiling them again: in `cache_dir`, else
+      `$BGJAX_CACHE_DIR`, else `$XDG_CACHE_HOME/bgjax/jax` (`~/.cache/bgjax/jax`);
+      `BGJAX_CACHE_DIR=off` disables it.
+    - equinox's run-time checks without host callbacks (as `EQX_ON_ERROR=nan`, unless that
+      variable is set): JAX cannot store a program that calls back into Python, and every
+      compiled model holds such checks. The command line checks its inputs before it compiles
+      anything (ride data, vehicle files, parameters and start values, through the models'
+      own constructors), an optimiser's invalid trial points are failed evaluations either
+      way, and simulations report failure in their `success` flag. `EQX_ON_ERROR=raise`
+      restores raising checks (and leaves the programs that hold them uncached).
+
+    **Returns:** the cache folder, or `None` when the cache is off.
+    """
+    if "EQX_ON_ERROR" not in os.environ:
+        # equinox reads the variable into this module global when it is imported (here,
+        # already: with the package); its error functions look it up at each call.
+        import equinox._errors
+
+        equinox._errors.EQX_ON_ERROR = "nan"
+    cache = cache_dir if cache_dir is not None else os.environ.get("BGJAX_CACHE_DIR")
+    if cache is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
+                                                                ".cache")  # fmt: skip
+        cache = os.path.join(base, "bgjax", "jax")
+    if cache.strip().lower() in ("", "off", "0", "none", "false"):
+        return None
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", cache)
+    # Cache every program: the command line compiles many small ones.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    return cache
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _Parser(
         prog="bgjax", description="Differentiable vehicle ride dynamics (bond-graph method)."
@@ -471,4 +528,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

@@ -1,6 +1,7 @@
 """The command line: each subcommand runs end to end, and every user error is one line."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -181,3 +182,29 @@ def test_initial_state_reaches_fit(tmp_path, monkeypatch):
             main(argv + extra)
     assert seen == ["equilibrium", "estimate"]
     assert not (tmp_path / "report").exists()
+
+
+def test_the_program_caches_its_compiled_programs(tmp_path):
+    """`bgjax` as a program (not `main` called in a test) turns on JAX's persistent cache in
+    BGJAX_CACHE_DIR, and runs equinox's checks without host callbacks (which JAX cannot
+    cache): a failed check gives NaN there, where a library call raises."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, jax, jax.numpy as jnp, equinox as eqx\n"
+        "from bgjax.cli import configure_process\n"
+        "print(configure_process())\n"
+        "f = eqx.filter_jit(lambda x: eqx.error_if(x, x < 0, 'negative') + 1.0)\n"
+        "print(float(f(jnp.asarray(-2.0))))\n"
+    )
+    env = dict(os.environ, BGJAX_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("EQX_ON_ERROR", None)
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, check=True, timeout=300).stdout.split()  # fmt: skip
+    assert out == [str(tmp_path / "cache"), "nan"]
+    assert any((tmp_path / "cache").iterdir())
+    env["BGJAX_CACHE_DIR"] = "off"
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, check=True, timeout=300).stdout.split()  # fmt: skip
+    assert out[0] == "None"
