@@ -228,7 +228,15 @@ def _set(*keys, value, name="full-mixed"):
     return name, change
 
 
-_DELETE = object()
+class _Delete:
+    """Marks a key to remove; its repr keeps the test ids the same in every process (pytest-
+    xdist's workers must collect identical ids)."""
+
+    def __repr__(self):
+        return "<deleted>"
+
+
+_DELETE = _Delete()
 
 
 CASES = [
