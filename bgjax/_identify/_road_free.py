@@ -1,0 +1,670 @@
+"""Identification without a measured road: the road as a random walk in a Kalman filter.
+
+**The road model.** ISO 8608 gives the one-sided displacement PSD (spatial frequency `n`
+[cycles/m]) `G_d(n) = G_d(n0)·(n/n0)^(-w)`, `n0 = 0.1` cycles/m. With waviness `w = 2` the
+*slope* `z'(x)` has the one-sided PSD `G_s(n) = (2πn)²·G_d(n) = (2π n0)²·G_d(n0)`, the same at
+every `n`: white. A white noise of one-sided PSD `G_s` (per cycle/m) has the two-sided PSD
+`G_s/2` and the autocorrelation `(G_s/2)·δ(Δx)`, so the height, its integral, is a Wiener
+process in distance with the variance rate
+
+    σ² = G_s/2 = 2π² n0² G_d(n0)   [m²/m].
+
+The same from the increments directly: with `∫₀^∞ sin²(πnΔ)/n² dn = π²Δ/2`,
+`Var[z(x+Δ) − z(x)] = ∫₀^∞ G_d(n)·|e^{i2πnΔ} − 1|² dn = 4 G_d(n0) n0² ∫₀^∞ sin²(πnΔ)/n² dn
+= 2π² n0² G_d(n0)·Δ`. At a constant speed `v` the distance is `Δ = v·t`, so in time the road
+under a wheel is a random walk of rate
+
+    q = 2π² n0² G_d(n0)·v   [m²/s]      (`random_walk_rate`).
+
+Only the product `G_d(n0)·v` enters: from ride data alone speed and roughness are one number.
+(A synthesised ISO 8608 road is band-limited, 0.011 to 2.83 cycles/m; the random walk is the
+same spectrum without those band edges.)
+
+**The augmented model.** On the data's sample grid (step `h`) each track's height samples
+follow `r_{k+1} = r_k + e_k`, `e_k ~ N(0, q h)`, and between samples the road is linear: the
+slope over interval `k` is `e_k/h`. That is exactly the input the exact path of
+[`bgjax.simulate`][] assumes (`z0` piecewise linear, `ż0` the interval's slope), so with the
+vehicle's first-order-hold discretisation `(Φ, Γ₁, Γ₂)` (`foh_discretisation`; `Γ = [Γ_z, Γ_v]`
+split over the road-height and road-velocity inputs, `z_k = W r_k` the heights under the
+wheels)
+
+    x_{k+1} = Φ x_k + (Γ₁_z − Γ₂_z) z_k + Γ₂_z z_{k+1} + Γ₁_v ż_k
+            = Φ x_k + Γ₁_z W r_k + (Γ₂_z + Γ₁_v/h) W e_k,
+    r_{k+1} = r_k + e_k,
+    y_k     = C x_k + D_z W r_k + (D_v/h) W e_k + v_k,      v_k ~ N(0, R), R diagonal,
+
+is exact: `s_k = [x_k, r_k]`, `s_{k+1} = Φ_a s_k + G_a e_k`, `y_k = C_a s_k + H_e e_k + v_k`.
+(`RoadStateSpace` writes the road part generally, `r_{k+1} = Φ_r r_k + G_r e_k`, `z_k = W r_k`,
+so that a delay line for the rear wheels only changes `Φ_r`, `G_r`, `W`.)
+
+**Correlated noise, exactly.** The same `e_k` drives the state and, through the road velocity,
+the output (`H_e ≠ 0` for accelerations and tyre loads). With `η_k = H_e e_k + v_k` (covariance
+`R_η = H_e Q H_eᵀ + R`) write `e_k = L η_k + ẽ_k`, `L = Q H_eᵀ R_η⁻¹`, where `ẽ_k` is
+uncorrelated with `η_k` and has the covariance `Q̃_e = (I − L H_e) Q (I − L H_e)ᵀ + L R Lᵀ`
+(Joseph form of `Q − L R_η Lᵀ`). Substituting `η_k = y_k − C_a s_k`,
+
+    s_{k+1} = (Φ_a − M C_a) s_k + M y_k + G_a ẽ_k,    M = G_a L,
+
+a model with a known input `M y_k` and process noise `G_a ẽ_k` independent of `η_k`: the
+ordinary Kalman filter (and Rauch–Tung–Striebel smoother) of this model is the exact filter of
+the original one.
+
+**The filter** runs in prediction-error form as one `lax.scan`: innovation `ν_k = y_k − C_a ŝ`,
+`S_k = C_a P C_aᵀ + R_η`, update with `K = P C_aᵀ S_k⁻¹`, log-likelihood
+`−½ Σ_k (ν_kᵀ S_k⁻¹ ν_k + log det S_k + n_y log 2π)`, the channels processed one at a time
+after decorrelating them by `L_η⁻¹` (`_kalman_filter`). The covariance update is in Joseph
+form, `P⁺ = (I − K C_a) P (I − K C_a)ᵀ + K R_η Kᵀ`: a sum of positive semidefinite terms, so
+that rounding in `K` cannot make `P` indefinite. The short form `P − K S Kᵀ` subtracts nearly
+equal matrices at every one of thousands of steps; in float64 it drifts from symmetry and
+definiteness, the more so as the channels' scales differ (deflections of 1e-4 m beside tyre
+loads of 1e3 N put `cond S` near 1e13), and ends in a negative variance or a failed Cholesky
+(on the roll half car's test channels the textbook predictor in short form loses
+definiteness within a hundred steps).
+
+**What the data cannot see.** Raising body, wheels and road together by a constant (per
+track: a level road tilted or raised, the vehicle in static equilibrium on it) changes no
+acceleration, deflection or tyre load: the directions `RoadStateSpace.equilibrium` are
+unobservable, and invariant under `Φ_a`. The data fix the road only up to one constant per
+track. The default initial state ([`DiffuseEquilibrium`][]) therefore measures the road from its
+height under each track at `t = 0` (road state exactly zero at the start) and puts a diffuse
+variance on the vehicle's deviation from static equilibrium. A prior variance along an
+unobservable direction never reaches the outputs, so the likelihood is the same as with any
+diffuse road-height variance (`road_std > 0`, which is there for channels that do see the
+absolute road), while the filter's covariance holds no huge entries: its largest part, the
+road level's, grows only as the random walk's `q·t`. The smoothed road and its band are
+relative to the road at the start. Long waves are seen little better than the level (an
+acceleration sees a wave of frequency `f` as `(2πf)²` times its height, and a ramp that body
+and wheels climb together deflects nothing), so the band of the smoothed road widens roughly
+as `sqrt(q·t)` over a record while its short waves are recovered to a fraction of their size.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+
+from .._models import AbstractOutputChannel, AccelerationOutput, LinearRideModel
+from .._roads._iso8608 import REFERENCE_SPATIAL_FREQUENCY
+from .._simulate import foh_discretisation, linear_model_of
+from .._types import Array, ArrayLike, Float, as_float
+
+__all__ = [
+    "AbstractInitialState",
+    "DiffuseEquilibrium",
+    "GivenInitialState",
+    "RoadEstimate",
+    "RoadStateSpace",
+    "channel_model",
+    "random_walk_rate",
+    "road_free_log_likelihood",
+    "road_free_smoother",
+    "road_state_space",
+]
+
+Channel = str | AbstractOutputChannel
+
+# Measured names for the wheel (unsprung-mass) acceleration, which the vehicles do not output:
+# name -> coordinate. Any `<coordinate>_acceleration` works too (`wheel_1_acceleration`).
+_ACCELERATION_ALIASES = {
+    "unsprung_acceleration": "unsprung_heave",
+    "unsprung_acceleration_1": "wheel_1",
+    "unsprung_acceleration_2": "wheel_2",
+}
+
+
+def random_walk_rate(
+    roughness: Float[ArrayLike, "*tracks"], speed: Float[ArrayLike, ""]
+) -> Float[Array, "*tracks"]:
+    """The variance rate `q = 2π² n0² G_d(n0)·v` [m²/s] of the road height under a wheel, for
+    an ISO 8608 road with waviness 2 (white slope) driven at `speed` `v` [m/s]; see the module
+    docstring for the derivation. `roughness` is `G_d(n0)` [m³] at `n0 = 0.1` cycles/m."""
+    n0 = REFERENCE_SPATIAL_FREQUENCY
+    return 2.0 * math.pi**2 * n0**2 * as_float(roughness) * as_float(speed)
+
+
+# ----------------------------------------------------------------------------------------
+# Road models: `r_{k+1} = Φ_r r_k + G_r e_k`, heights under the wheels `z_k = W r_k`.
+
+
+class _RandomWalkTracks(eqx.Module):
+    """Each track one random walk on the sample grid; wheel `i` on track `track_of_wheel[i]`,
+    with no delay (quarter car; roll-plane half car). A delay line for the full car's rear
+    wheels (wheelbase `= d·v·h`) would keep each track's last `d + 1` samples as a shift
+    register: `Φ_r` the shift with the random walk at its head, `G_r` into the head, `W`
+    the head for front wheels and the tail for rear ones, `level` ones down each register;
+    everything downstream reads only these four matrices."""
+
+    track_of_wheel: tuple[int, ...] = eqx.field(static=True)
+
+    @property
+    def n_tracks(self) -> int:
+        return max(self.track_of_wheel) + 1
+
+    def matrices(self, dtype):
+        n = self.n_tracks
+        eye = jnp.eye(n, dtype=dtype)
+        wheel = jnp.asarray(np.eye(n)[np.asarray(self.track_of_wheel)], dtype=dtype)
+        # (Φ_r, G_r, W, level): level maps a constant height per track to the road state.
+        return eye, eye, wheel, eye
+
+
+def _check_tracks(track_of_wheel, n_wheels: int) -> tuple[int, ...]:
+    if track_of_wheel is None:
+        return tuple(range(n_wheels))
+    tracks = tuple(int(t) for t in track_of_wheel)
+    if len(tracks) != n_wheels:
+        raise ValueError(
+            f"track_of_wheel has {len(tracks)} entries but the model has {n_wheels} road inputs"
+        )
+    if min(tracks) < 0 or set(tracks) != set(range(max(tracks) + 1)):
+        raise ValueError(
+            f"track_of_wheel must number the tracks 0, 1, ... without gaps, got {tracks}"
+        )
+    return tracks
+
+
+# ----------------------------------------------------------------------------------------
+# The augmented model.
+
+
+class RoadStateSpace(eqx.Module):
+    """The vehicle on a random-walk road, exact on the sample grid (module docstring):
+
+        s_{k+1} = Φ_a s_k + G_a e_k,    y_k = C_a s_k + H_e e_k + v_k,    e_k ~ N(0, Q),
+
+    `s = [x, r]`, vehicle state `x = [q, q̇]` then the road state `r` (one height per track).
+
+    **Fields:**
+
+    - `transition` `Φ_a`, `noise_input` `G_a`, `output` `C_a`, `output_noise` `H_e`,
+      `noise_covariance` `Q = diag(q·h)`, one road increment per track.
+    - `wheel_road`: the road height under each wheel, `z_k = wheel_road @ s_k`.
+    - `equilibrium`: one column per track, the state at rest on a road level at a constant
+      height on that track (the vehicle in static equilibrium on it). These directions are
+      unobservable from accelerations, deflections and tyre loads.
+    - `dt`: the sample step `h` [s].
+    - `state_names`, `channel_names`, `wheel_names` (static), `n_vehicle_states` (static).
+    """
+
+    transition: Float[Array, "n_s n_s"]
+    noise_input: Float[Array, "n_s n_w"]
+    output: Float[Array, "n_y n_s"]
+    output_noise: Float[Array, "n_y n_w"]
+    noise_covariance: Float[Array, "n_w n_w"]
+    wheel_road: Float[Array, "n_r n_s"]
+    equilibrium: Float[Array, "n_s n_tracks"]
+    dt: Float[Array, ""]
+    state_names: tuple[str, ...] = eqx.field(static=True)
+    channel_names: tuple[str, ...] = eqx.field(static=True)
+    wheel_names: tuple[str, ...] = eqx.field(static=True)
+    n_vehicle_states: int = eqx.field(static=True)
+
+    @property
+    def n_states(self) -> int:
+        return self.transition.shape[0]
+
+
+def channel_model(model, channels: Sequence[Channel]) -> LinearRideModel:
+    """The linear model of `model` with exactly `channels` as its outputs, in order.
+
+    A channel is one of the model's output names, an [`bgjax.AbstractOutputChannel`][], or a
+    coordinate's acceleration, which the vehicles do not output: `"<coordinate>_acceleration"`
+    (`"unsprung_heave_acceleration"`, `"wheel_1_acceleration"`) or the aliases
+    `"unsprung_acceleration"` (the quarter car's wheel) and `"unsprung_acceleration_j"` (the
+    half car's wheel `j`). Its `C`, `D` rows are that coordinate's row of the acceleration
+    equations `q̈ = M⁻¹(−K q − B q̇ + E F + K̄_p z0 + B̄_p ż0)` (an
+    [`bgjax.AccelerationOutput`][] on the coordinate); for the quarter car's wheel
+    `m_u z̈_u = k_s (z_s − z_u) + b_s (ż_s − ż_u) + k_t (z0 − z_u) + b_t (ż0 − ż_u)`.
+    """
+    lm = linear_model_of(model)
+    if isinstance(channels, str):
+        raise ValueError(f"channels must be a sequence of channels, got the string {channels!r}")
+    by_name = dict(zip(lm.output_names, lm.outputs))
+    resolved = []
+    for channel in channels:
+        if isinstance(channel, AbstractOutputChannel):
+            channel.check(lm)
+            resolved.append(channel)
+            continue
+        if not isinstance(channel, str):
+            raise ValueError(f"a channel is a name or an output channel, got {channel!r}")
+        if channel in by_name:
+            resolved.append(by_name[channel])
+            continue
+        coordinate = _ACCELERATION_ALIASES.get(channel)
+        if coordinate is None and channel.endswith("_acceleration"):
+            coordinate = channel.removesuffix("_acceleration")
+        if coordinate in lm.coordinates:
+            row = np.eye(len(lm.coordinates))[lm.coordinates.index(coordinate)]
+            resolved.append(AccelerationOutput(channel, jnp.asarray(row, lm.mass.dtype)))
+            continue
+        accelerations = [f"{q}_acceleration" for q in lm.coordinates]
+        raise ValueError(
+            f"unknown channel {channel!r}; the model has the outputs "
+            f"{lm.output_names} and the coordinate accelerations {accelerations}"
+        )
+    names = [c.name for c in resolved]
+    if len(set(names)) != len(names):
+        raise ValueError(f"channels must be unique, got {names}")
+    if not resolved:
+        raise ValueError("at least one channel is needed")
+    return eqx.tree_at(lambda m: m.outputs, lm, tuple(resolved))
+
+
+def road_state_space(
+    model,
+    *,
+    dt: Float[ArrayLike, ""],
+    speed: Float[ArrayLike, ""],
+    roughness: Float[ArrayLike, "*tracks"],
+    channels: Sequence[Channel],
+    track_of_wheel: Sequence[int] | None = None,
+) -> RoadStateSpace:
+    """The exact discrete-time model of a vehicle on a random-walk road (module docstring).
+
+    **Arguments:**
+
+    - `model`: a linear vehicle ([`bgjax.QuarterCar`][], [`bgjax.HalfCar`][]) or a
+      [`bgjax.LinearRideModel`][]. Every wheel follows its track with no delay (the full
+      car's rear wheels, which see the front track later, need a delay line: not yet).
+    - `dt`: the sample step `h` [s] of the data.
+    - `speed`: the forward speed `v` [m/s].
+    - `roughness`: ISO 8608 `G_d(n0)` [m³] (waviness 2), one value or one per track.
+    - `channels`: the measured channels (see `channel_model`): output names, output channels,
+      or coordinate accelerations such as `"unsprung_acceleration"`.
+    - `track_of_wheel`: the track each road input (wheel) runs on, numbered from 0; default
+      one independent track per wheel. `(0, 0)` puts the half car's two wheels on one road.
+
+    **Returns:** a [`RoadStateSpace`][], differentiable in the vehicle's parameters, `dt`,
+    `speed` and `roughness`. No forces act (`F = 0`).
+    """
+    lm = channel_model(model, channels)
+    n_q, _, n_f, n_r = lm.sizes
+    road = _RandomWalkTracks(_check_tracks(track_of_wheel, n_r))
+    roughness = as_float(roughness)
+    if roughness.shape not in ((), (road.n_tracks,)):
+        raise ValueError(
+            f"roughness must be a scalar or one value per track "
+            f"({road.n_tracks},), got shape {roughness.shape}"
+        )
+    return _road_state_space(lm, as_float(dt), as_float(speed), roughness, road)
+
+
+@eqx.filter_jit
+def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RandomWalkTracks):
+    a, b, c, d = lm.state_space()
+    n_q, _, n_f, n_r = lm.sizes
+    n_x = 2 * n_q
+    dtype = a.dtype
+    b_road, d_z, d_v = b[:, n_f:], d[:, n_f : n_f + n_r], d[:, n_f + n_r :]
+    phi, g1, g2 = foh_discretisation(a, b_road, dt)
+    g1_z, g1_v, g2_z = g1[:, :n_r], g1[:, n_r:], g2[:, :n_r]
+    phi_r, g_r, wheel, level = road.matrices(dtype)
+    n_rho, n_w = g_r.shape
+    # z_k = W r_k, z_{k+1} = W Φ_r r_k + W G_r e_k, ż_k = (z_{k+1} − z_k)/h:
+    # x_{k+1} = Φ x_k + (Γ₁_z − Γ₂_z) z_k + Γ₂_z z_{k+1} + Γ₁_v ż_k.
+    slope_r = wheel @ (phi_r - jnp.eye(n_rho, dtype=dtype)) / dt
+    slope_e = wheel @ g_r / dt
+    x_from_r = (g1_z - g2_z) @ wheel + g2_z @ (wheel @ phi_r) + g1_v @ slope_r
+    x_from_e = g2_z @ (wheel @ g_r) + g1_v @ slope_e
+    transition = jnp.block([[phi, x_from_r], [jnp.zeros((n_rho, n_x), dtype), phi_r]])
+    noise_input = jnp.concatenate([x_from_e, g_r], axis=0)
+    output = jnp.concatenate([c, d_z @ wheel + d_v @ slope_r], axis=1)
+    output_noise = d_v @ slope_e
+    rate = jnp.broadcast_to(random_walk_rate(roughness, speed), (n_w,))
+    # Static equilibrium on constant road heights: q = K⁻¹ K̄_p z0, q̇ = 0.
+    _, _, stiffness = lm.mbk()
+    _, road_stiffness, _ = lm.input_matrices()
+    q_eq = jnp.linalg.solve(stiffness, road_stiffness @ (wheel @ level))
+    equilibrium = jnp.concatenate([q_eq, jnp.zeros_like(q_eq), level], axis=0)
+    names = tuple(lm.coordinates) + tuple(f"{q}_dot" for q in lm.coordinates)
+    return RoadStateSpace(
+        transition=transition,
+        noise_input=noise_input,
+        output=output,
+        output_noise=output_noise,
+        noise_covariance=jnp.diag(rate * dt),
+        wheel_road=jnp.concatenate([jnp.zeros((n_r, n_x), dtype), wheel], axis=1),
+        equilibrium=equilibrium,
+        dt=dt,
+        state_names=names + tuple(f"road_track_{j}" for j in range(n_rho)),
+        channel_names=lm.output_names,
+        wheel_names=tuple(lm.road_inputs),
+        n_vehicle_states=n_x,
+    )
+
+
+# ----------------------------------------------------------------------------------------
+# Initial states.
+
+
+class AbstractInitialState(eqx.Module):
+    """The Gaussian prior of the augmented state `s_0 = [x_0, r_0]` at the first sample."""
+
+    @abc.abstractmethod
+    def mean_and_covariance(
+        self, system: RoadStateSpace
+    ) -> tuple[Float[Array, " n_s"], Float[Array, "n_s n_s"]]:
+        """`(mean, covariance)` of `s_0` for `system`."""
+
+
+class DiffuseEquilibrium(AbstractInitialState):
+    """The vehicle at static equilibrium on the road at `t = 0`, with diffuse variances.
+
+    `s_0 = equilibrium · r_0 + [δx, 0]`, `r_0 ~ N(0, road_std²)` per track and the deviation
+    from equilibrium `δx ~ N(0, state_std² I)` per vehicle state (SI units: m, rad, m/s,
+    rad/s). The mean is zero: the road is measured from its height at the start.
+
+    **Arguments:**
+
+    - `state_std`: default 1 (m, rad, m/s, rad/s): diffuse against ride motions of
+      centimetres and tenths of a metre per second, and small enough that the covariance
+      stays well scaled.
+    - `road_std`: default 0: the road's height at `t = 0` is the reference. Along the
+      unobservable offset (module docstring) any value gives the same likelihood for
+      accelerations, deflections and tyre loads; a positive value matters only for channels
+      that see the absolute road.
+    """
+
+    state_std: Float[Array, ""] = eqx.field(default=1.0, converter=as_float)
+    road_std: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
+
+    def mean_and_covariance(self, system):
+        n_s, n_x = system.n_states, system.n_vehicle_states
+        vehicle = jnp.concatenate([jnp.ones(n_x), jnp.zeros(n_s - n_x)]).astype(
+            system.transition.dtype
+        )
+        covariance = (
+            self.state_std**2 * jnp.diag(vehicle)
+            + self.road_std**2 * system.equilibrium @ system.equilibrium.T
+        )
+        return jnp.zeros(n_s, system.transition.dtype), covariance
+
+
+class GivenInitialState(AbstractInitialState):
+    """A given prior `s_0 ~ N(mean, covariance)` over `[x, r]` (`RoadStateSpace.state_names`).
+
+    **Arguments:** `mean` of shape `(n_s,)`, `covariance` `(n_s, n_s)`, symmetric positive
+    semidefinite.
+    """
+
+    mean: Float[Array, " n_s"] = eqx.field(converter=as_float)
+    covariance: Float[Array, "n_s n_s"] = eqx.field(converter=as_float)
+
+    def mean_and_covariance(self, system):
+        n_s = system.n_states
+        if self.mean.shape != (n_s,) or self.covariance.shape != (n_s, n_s):
+            raise ValueError(
+                f"the initial mean and covariance must have shapes ({n_s},) and ({n_s}, "
+                f"{n_s}) for the states {system.state_names}, got {self.mean.shape} and "
+                f"{self.covariance.shape}"
+            )
+        return self.mean, self.covariance
+
+
+# ----------------------------------------------------------------------------------------
+# The Kalman filter and the Rauch–Tung–Striebel smoother.
+
+
+def _symmetric(x):
+    return 0.5 * (x + x.T)
+
+
+def _decorrelated(system: RoadStateSpace, noise_variance):
+    """`(Φ̃, M, Q̃, R_η)`: the model with the noise's correlation taken out (module docstring),
+    `s_{k+1} = Φ̃ s_k + M y_k + w̃_k`, `Cov w̃ = Q̃`, `η_k = y_k − C_a s_k ~ N(0, R_η)`."""
+    g, h_e, q = system.noise_input, system.output_noise, system.noise_covariance
+    r = jnp.diag(noise_variance)
+    r_eta = _symmetric(h_e @ q @ h_e.T + r)
+    # L = Q Hᵀ R_η⁻¹, by the symmetric R_η: L = (R_η⁻¹ H Q)ᵀ.
+    gain = jsl.cho_solve(jsl.cho_factor(r_eta), h_e @ q).T
+    residual = jnp.eye(q.shape[0], dtype=q.dtype) - gain @ h_e
+    q_post = _symmetric(residual @ q @ residual.T + gain @ r @ gain.T)
+    m = g @ gain
+    return system.transition - m @ system.output, m, _symmetric(g @ q_post @ g.T), r_eta
+
+
+def _check_measured(system: RoadStateSpace, measured, noise_variance):
+    n_y = len(system.channel_names)
+    if measured.ndim != 2 or measured.shape[1] != n_y:
+        raise ValueError(
+            f"measured must have shape (n_times, {n_y}) for the channels "
+            f"{system.channel_names}, got {measured.shape}"
+        )
+    if noise_variance.shape != (n_y,):
+        raise ValueError(
+            f"noise_variance must have one variance per channel, shape ({n_y},), "
+            f"got {noise_variance.shape}"
+        )
+
+
+def _kalman_filter(system: RoadStateSpace, measured, noise_variance, mean0, cov0, keep: bool):
+    """The exact filter as one scan. Returns the log-likelihood, the standardised innovations
+    and, with `keep`, the filtered `(mean, covariance)` at each sample and the predictions for
+    the next one; then `Φ̃` and `Q̃` for the smoother.
+
+    The measurement update processes the channels one at a time: `y' = L_η⁻¹ y` (`R_η = L_η
+    L_ηᵀ`, one Cholesky outside the loop) has unit, uncorrelated noise, and updating with its
+    entries in turn is the same update as with the whole vector (the chain rule of the joint
+    Gaussian), with scalar innovation variances `s_j` in place of a factorisation of `S_k`
+    at every step: `log p(y_k) = Σ_j log N(ν'_j; 0, s_j) − log det L_η`. The Joseph form
+    holds for each scalar update, `P⁺ = (I − K c'_j) P (I − K c'_j)ᵀ + K Kᵀ`."""
+    _check_measured(system, measured, noise_variance)
+    phi_t, m, q_t, r_eta = _decorrelated(system, noise_variance)
+    noise_factor = jnp.linalg.cholesky(r_eta)
+    c = system.output
+    n_y, n_s = c.shape
+    # Decorrelated channels: y' = L_η⁻¹ y, C' = L_η⁻¹ C_a.
+    c_white = jsl.solve_triangular(noise_factor, c, lower=True)
+    y_white = jsl.solve_triangular(noise_factor, measured.T, lower=True).T
+    eye = jnp.eye(n_s, dtype=c.dtype)
+    constant = -0.5 * n_y * math.log(2.0 * math.pi) - jnp.sum(jnp.log(jnp.diagonal(noise_factor)))
+
+    def step(carry, inputs):
+        mean, cov = carry
+        y, y_w = inputs
+        log_likelihood = constant
+        standardised = []
+        for j in range(n_y):
+            row = c_white[j]
+            pc = cov @ row
+            variance = row @ pc + 1.0
+            innovation = y_w[j] - row @ mean
+            gain = pc / variance
+            mean = mean + gain * innovation
+            residual = eye - gain[:, None] * row[None, :]
+            # Joseph form: positive semidefinite by construction (module docstring).
+            cov = residual @ cov @ residual.T + gain[:, None] * gain[None, :]
+            log_likelihood = log_likelihood - 0.5 * (innovation**2 / variance + jnp.log(variance))
+            standardised.append(innovation / jnp.sqrt(variance))
+        cov = _symmetric(cov)
+        next_mean = phi_t @ mean + m @ y
+        next_cov = _symmetric(phi_t @ cov @ phi_t.T + q_t)
+        out = (log_likelihood, jnp.stack(standardised))
+        if keep:
+            out += (mean, cov, next_mean, next_cov)
+        return (next_mean, next_cov), out
+
+    _, out = jax.lax.scan(step, (mean0, _symmetric(cov0)), (measured, y_white))
+    return jnp.sum(out[0]), out[1:], phi_t, q_t
+
+
+def _rts_smoother(phi_t, q_t, filtered_mean, filtered_cov, next_mean, next_cov):
+    """Rauch–Tung–Striebel on the decorrelated model, backwards as one scan. The covariance in
+    the Joseph-like form `(I − J Φ̃) P_f (I − J Φ̃)ᵀ + J (P_s' + Q̃) Jᵀ` (equal to
+    `P_f + J (P_s' − P_pred) Jᵀ`, but a sum of positive semidefinite terms)."""
+    eye = jnp.eye(phi_t.shape[0], dtype=phi_t.dtype)
+
+    def step(carry, k):
+        smoothed_mean, smoothed_cov = carry
+        p_f, p_pred = filtered_cov[k], next_cov[k]
+        # J = P_f Φ̃ᵀ P_pred⁻¹, through the symmetric P_pred.
+        gain = jnp.linalg.solve(p_pred, phi_t @ p_f).T
+        mean = filtered_mean[k] + gain @ (smoothed_mean - next_mean[k])
+        residual = eye - gain @ phi_t
+        cov = _symmetric(residual @ p_f @ residual.T + gain @ (smoothed_cov + q_t) @ gain.T)
+        return (mean, cov), (mean, cov)
+
+    n = filtered_mean.shape[0]
+    last = (filtered_mean[-1], filtered_cov[-1])
+    _, (means, covs) = jax.lax.scan(step, last, jnp.arange(n - 1), reverse=True)
+    means = jnp.concatenate([means, last[0][None]], axis=0)
+    covs = jnp.concatenate([covs, last[1][None]], axis=0)
+    return means, covs
+
+
+def _safe_sqrt(x):
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+class RoadEstimate(eqx.Module):
+    """The smoothed road and vehicle state of [`road_free_smoother`][].
+
+    - `road`: the road height under each wheel [m], `(n_times, n_wheels)`, relative to the
+      road at the start (with the default [`DiffuseEquilibrium`][]); `road_std` its standard
+      deviation given all the data.
+    - `states`, `covariances`: the smoothed augmented state `s_k = [x_k, r_k]` and its
+      covariance.
+    - `log_likelihood`: the data's exact Gaussian log-likelihood.
+    - `innovations`: the filter's standardised innovations, `(n_times, n_channels)`: the
+      channels decorrelated by `L_η⁻¹` and processed one at a time, each innovation over its
+      standard deviation (a Cholesky whitening of `ν_k`); independent standard normal when
+      the model is right, so their whiteness tests the fit.
+    - `wheel_names`, `state_names` (static).
+    """
+
+    road: Float[Array, "n_times n_wheels"]
+    road_std: Float[Array, "n_times n_wheels"]
+    states: Float[Array, "n_times n_s"]
+    covariances: Float[Array, "n_times n_s n_s"]
+    log_likelihood: Float[Array, ""]
+    innovations: Float[Array, "n_times n_y"]
+    wheel_names: tuple[str, ...] = eqx.field(static=True)
+    state_names: tuple[str, ...] = eqx.field(static=True)
+
+
+def _prepare(model, measured, noise_variance, initial, **options):
+    """The system and the filter's arrays. The prior is evaluated here, outside the compiled
+    filter, so that every kind of initial state shares one compilation."""
+    initial = DiffuseEquilibrium() if initial is None else initial
+    if not isinstance(initial, AbstractInitialState):
+        raise ValueError(
+            f"initial must be an AbstractInitialState (DiffuseEquilibrium(), "
+            f"GivenInitialState(mean, covariance)), got {type(initial).__name__}"
+        )
+    system = road_state_space(model, **options)
+    mean, covariance = initial.mean_and_covariance(system)
+    return system, as_float(measured), as_float(noise_variance), mean, covariance
+
+
+def road_free_log_likelihood(
+    model,
+    measured: Float[ArrayLike, "n_times n_channels"],
+    *,
+    dt: Float[ArrayLike, ""],
+    speed: Float[ArrayLike, ""],
+    roughness: Float[ArrayLike, "*tracks"],
+    noise_variance: Float[ArrayLike, " n_channels"],
+    channels: Sequence[Channel],
+    track_of_wheel: Sequence[int] | None = None,
+    initial: AbstractInitialState | None = None,
+) -> Float[Array, ""]:
+    """The exact Gaussian log-likelihood of measured ride channels with the road unknown.
+
+    The road is a random walk (ISO 8608, waviness 2) in the state of an exact Kalman filter
+    (module docstring): no road measurement is needed, and the vehicle's parameters, the
+    roughness and the sensor noise are all parameters of one likelihood.
+
+    **Arguments:**
+
+    - `model`, `dt`, `speed`, `roughness`, `channels`, `track_of_wheel`: as for
+      [`road_state_space`][].
+    - `measured`: the channels' samples on the grid of step `dt`, `(n_times, n_channels)`,
+      from static equilibrium (accelerations, deflections and tyre loads from their static
+      values, as the models' outputs are).
+    - `noise_variance`: the white sensor noise's variance per channel (diagonal `R`).
+    - `initial`: the prior of the first state; default [`DiffuseEquilibrium`][]`()`.
+
+    **Returns:** `log p(measured | parameters)`, a scalar. jit-, vmap- and grad-able in every
+    array argument (one `lax.scan` over the samples); compiled once per model structure,
+    channels and record length.
+    """
+    arrays = _prepare(
+        model,
+        measured,
+        noise_variance,
+        initial,
+        dt=dt,
+        speed=speed,
+        roughness=roughness,
+        channels=channels,
+        track_of_wheel=track_of_wheel,
+    )
+    return _log_likelihood(*arrays)
+
+
+@eqx.filter_jit
+def _log_likelihood(system, measured, noise_variance, mean, covariance):
+    return _kalman_filter(system, measured, noise_variance, mean, covariance, keep=False)[0]
+
+
+def road_free_smoother(
+    model,
+    measured: Float[ArrayLike, "n_times n_channels"],
+    *,
+    dt: Float[ArrayLike, ""],
+    speed: Float[ArrayLike, ""],
+    roughness: Float[ArrayLike, "*tracks"],
+    noise_variance: Float[ArrayLike, " n_channels"],
+    channels: Sequence[Channel],
+    track_of_wheel: Sequence[int] | None = None,
+    initial: AbstractInitialState | None = None,
+) -> RoadEstimate:
+    """The road under each wheel, estimated from the ride data: Kalman filter forwards, then
+    the Rauch–Tung–Striebel smoother backwards (both `lax.scan`), on the exactly decorrelated
+    model (module docstring). Arguments as for [`road_free_log_likelihood`][].
+
+    **Returns:** a [`RoadEstimate`][]: the smoothed road height under each wheel and its
+    standard deviation, the smoothed states, the log-likelihood and the innovations.
+    """
+    arrays = _prepare(
+        model,
+        measured,
+        noise_variance,
+        initial,
+        dt=dt,
+        speed=speed,
+        roughness=roughness,
+        channels=channels,
+        track_of_wheel=track_of_wheel,
+    )
+    return _smoother(*arrays)
+
+
+@eqx.filter_jit
+def _smoother(system, measured, noise_variance, mean, covariance):
+    log_likelihood, out, phi_t, q_t = _kalman_filter(
+        system, measured, noise_variance, mean, covariance, keep=True
+    )
+    innovations, *filtered = out
+    means, covs = _rts_smoother(phi_t, q_t, *filtered)
+    w = system.wheel_road
+    road_var = jnp.einsum("ri,kij,rj->kr", w, covs, w)
+    return RoadEstimate(
+        road=means @ w.T,
+        road_std=_safe_sqrt(road_var),
+        states=means,
+        covariances=covs,
+        log_likelihood=log_likelihood,
+        innovations=innovations,
+        wheel_names=system.wheel_names,
+        state_names=system.state_names,
+    )
