@@ -1,10 +1,12 @@
-"""Kinematics layer: joint table and mobility, body constraints, loop elimination, suspensions."""
+"""Kinematics layer: joint table and mobility, body constraints, loop elimination, suspensions,
+kinematic curves."""
 
 from ._constraints import (
     VelocityConstraint as VelocityConstraint,
     rigid_body_constraint as rigid_body_constraint,
     telescopic_constraint as telescopic_constraint,
 )
+from ._curves import kinematic_curves as kinematic_curves
 from ._loops import Body as Body, LoopElimination as LoopElimination, LoopSolution as LoopSolution
 from ._mobility import JOINT_DOFS as JOINT_DOFS, mobility as mobility
 from ._suspensions import (

@@ -33,7 +33,10 @@ class VelocityConstraint(eqx.Module):
 
     def determinant(self) -> Float[Array, ""]:
         """`det M0`: zero exactly at the poses where the chosen causality is singular."""
-        return jnp.linalg.det(self.m0)
+        m0 = self.m0
+        if m0.shape == (2, 2):  # every planar body: in closed form, as in kinematic_matrix
+            return m0[0, 0] * m0[1, 1] - m0[0, 1] * m0[1, 0]
+        return jnp.linalg.det(m0)
 
     def singularity_ratio(self) -> Float[Array, ""]:
         """`|det M0|` over its Hadamard bound, in [0, 1]: 0 singular, 1 orthogonal columns."""
@@ -42,7 +45,7 @@ class VelocityConstraint(eqx.Module):
 
     def kinematic_matrix(self, *, check: bool = True) -> Float[Array, "n_out n_in"]:
         """`A = M0⁻¹ M1` (4.9). With `check`, a singular `M0` raises instead of returning inf."""
-        a = jnp.linalg.solve(self.m0, self.m1)
+        a = _solve(self.m0, self.m1)
         if check:
             a = eqx.error_if(
                 a,
@@ -51,6 +54,16 @@ class VelocityConstraint(eqx.Module):
                 f"from the inputs {self.inputs} (the chosen causality is singular here)",
             )
         return a
+
+
+def _solve(m0: Float[Array, "n n"], m1: Float[Array, "n k"]) -> Float[Array, "n k"]:
+    """`M0⁻¹ M1`; a 2×2 `M0` (every planar body) by its adjugate. Batched (vmap over poses),
+    LAPACK's LU costs a call per matrix, several times the arithmetic of a 2×2."""
+    if m0.shape == (2, 2):
+        det = m0[0, 0] * m0[1, 1] - m0[0, 1] * m0[1, 0]
+        adjugate = jnp.stack([jnp.stack([m0[1, 1], -m0[0, 1]]), jnp.stack([-m0[1, 0], m0[0, 0]])])
+        return (adjugate @ m1) / det
+    return jnp.linalg.solve(m0, m1)
 
 
 def _split(

@@ -69,6 +69,28 @@ def _unique(names: Sequence[str], what: str) -> tuple[str, ...]:
     return names
 
 
+def _nilpotent_order(bodies: tuple[Body, ...], dependent: tuple[str, ...]) -> int | None:
+    """The least `k` with `Y_D^k = 0` for every pose, from the names alone, or `None` where the
+    bodies form an algebraic loop (a dependent variable that reaches itself).
+
+    `Y_D[j, i]` can be non-zero only where the body producing dependent variable `j` takes
+    dependent variable `i` as an input; that pattern is nilpotent exactly when the bodies'
+    data flow is acyclic, and then `(I − Y_D) w = Y_I v` is solved by substitution."""
+    producer = {o: b for b in bodies for o in b.outputs}
+    index = {d: i for i, d in enumerate(dependent)}
+    pattern = np.zeros((len(dependent), len(dependent)), dtype=np.int64)
+    for j, d in enumerate(dependent):
+        for name in producer[d].inputs:
+            if name in index:
+                pattern[j, index[name]] = 1
+    power, order = pattern, 1
+    while power.any():
+        if order > len(dependent):
+            return None
+        power, order = np.minimum(power @ pattern, 1), order + 1
+    return order
+
+
 class LoopElimination(eqx.Module):
     """A mechanism's topology, resolved once: bodies and the global variable ordering.
 
@@ -84,6 +106,10 @@ class LoopElimination(eqx.Module):
     and that is not independent, a variable produced twice, a produced variable that is declared
     independent or is neither intermediate nor output, a listed variable that nothing produces.
 
+    Where no body's output feeds back into its own inputs (the swing axle), `Y_D` is nilpotent,
+    which the names tell at build time, and `(I − Y_D)⁻¹ Y_I` is summed exactly as
+    `Σ Y_D^m Y_I` instead of factorised (the same matrix, without LAPACK calls per pose).
+
     Calling it with a pose evaluates every `Φ_b(pose)` and returns a [`LoopSolution`][]. With
     `check=True` (default) a singular or badly conditioned `I − Y_D` (reciprocal condition below
     `rcond_min`) raises an error at run time instead of returning inf/NaN.
@@ -97,6 +123,8 @@ class LoopElimination(eqx.Module):
     # module stays hashable as static data).
     _input_index: tuple[int, ...] = eqx.field(static=True)
     _output_index: tuple[int, ...] = eqx.field(static=True)
+    # k with Y_D^k = 0 where no body's output feeds back into its own inputs, else None.
+    _nilpotent_order: int | None = eqx.field(static=True)
 
     def __init__(
         self,
@@ -161,6 +189,7 @@ class LoopElimination(eqx.Module):
         self._input_index = tuple(global_names.index(i) for b in bodies for i in b.inputs)
         # X_S: dependent variable j is the _output_index[j]-th stacked body output.
         self._output_index = tuple(stacked_outputs.index(d) for d in dependent)
+        self._nilpotent_order = _nilpotent_order(bodies, dependent)
 
     @property
     def selection_matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +225,12 @@ class LoopElimination(eqx.Module):
         lhs = jnp.eye(y_d.shape[0], dtype=y_d.dtype) - y_d
         s = jnp.linalg.svd(jax.lax.stop_gradient(lhs), compute_uv=False)
         rcond = s[-1] / s[0]
-        psi = jnp.linalg.solve(lhs, y_i)
+        if self._nilpotent_order is None:  # a true algebraic loop
+            psi = jnp.linalg.solve(lhs, y_i)
+        else:  # no loop: (I − Y_D)⁻¹ = Σ_{m<k} Y_D^m exactly, by Horner (no factorisation)
+            psi = y_i
+            for _ in range(self._nilpotent_order - 1):
+                psi = y_i + y_d @ psi
         if check:
             psi = eqx.error_if(
                 psi,

@@ -374,27 +374,12 @@ class DoubleWishbone(eqx.Module):
         wheel height out of reach, raises a clear error.
         """
         J, L, E, R_z = _point(J, "J"), _point(L, "L"), _point(E, "E"), _scalar(R_z, "R_z")
-        if guess is None:
-            guess = self.default_guess(J, E, R_z)
-        guess = as_float(guess)
-        if guess.shape != (3,):
-            raise ValueError(f"guess must be (beta5, beta7, beta8), shape (3,), got {guess.shape}")
+        guess = self._guess(J, E, R_z, guess)
         guess = _runtime_lengths(guess, self._lengths(), allow_zero=("r7",))
-        sol = optx.root_find(
-            self._closure,
-            optx.Newton(rtol=rtol, atol=atol),
-            guess,
-            args=(J, E, R_z),
-            max_steps=max_steps,
-            throw=False,
-        )
-        angles = sol.value
-        scale = self.r4 + self.r5 + self.r8 + self.r7
-        residual = jnp.max(jnp.abs(self._closure(angles, (J, E, R_z))))
-        failed = (sol.result != optx.RESULTS.successful) | ~(residual < 1e-9 * scale)
+        angles, closed = self._solve_angles(J, E, R_z, guess, rtol, atol, max_steps)
         angles = eqx.error_if(
             angles,
-            failed,
+            ~closed,
             "double wishbone cannot be assembled at this wheel height: the 4-bar J-B-G-E does "
             "not close (upper arm r5 and kingpin r8 cannot meet), or Newton did not converge from "
             "the guess",
@@ -407,6 +392,65 @@ class DoubleWishbone(eqx.Module):
             beta5=beta5, beta6=beta6, beta7=beta7, beta8=beta8, beta1=beta1, R_y=R_y
         )
 
+    def _guess(self, J, E, R_z, guess) -> Float[Array, "3"]:
+        if guess is None:
+            return self.default_guess(J, E, R_z)
+        guess = as_float(guess)
+        if guess.shape != (3,):
+            raise ValueError(f"guess must be (beta5, beta7, beta8), shape (3,), got {guess.shape}")
+        return guess
+
+    def _solve_angles(
+        self, J, E, R_z, guess, rtol=1e-12, atol=1e-12, max_steps=64
+    ) -> tuple[Float[Array, "3"], Bool[Array, ""]]:
+        """Newton on the 4-bar closure from `guess`: `(angles, closed)`, `closed` false where
+        it did not converge or the closure's residual is not small (the 4-bar cannot close)."""
+        sol = optx.root_find(
+            self._closure,
+            optx.Newton(rtol=rtol, atol=atol),
+            guess,
+            args=(J, E, R_z),
+            max_steps=max_steps,
+            throw=False,
+        )
+        angles = sol.value
+        scale = self.r4 + self.r5 + self.r8 + self.r7
+        residual = jnp.max(jnp.abs(self._closure(angles, (J, E, R_z))))
+        closed = (sol.result == optx.RESULTS.successful) & (residual < 1e-9 * scale)
+        return angles, closed
+
+    def _assemble(
+        self, J: ArrayLike, L: ArrayLike, E: ArrayLike, R_z: ArrayLike, guess=None
+    ) -> tuple[DoubleWishboneState, Bool[Array, ""]]:
+        """[`DoubleWishbone.solve_position`][] without run-time errors: `(state, ok)`.
+
+        `ok` is false where `solve_position` would raise (a link length that is not positive,
+        the 4-bar not closing or Newton not converging from the guess, the damper mount on
+        `L`); the state is then meaningless (it may hold NaN). As
+        [`SwingAxle._assemble`][], for callers that mask such points instead of stopping.
+        """
+        J, L, E, R_z = _point(J, "J"), _point(L, "L"), _point(E, "E"), _scalar(R_z, "R_z")
+        lengths = self._lengths()
+        lengths_ok = self.r7 >= 0
+        for name, value in lengths.items():
+            if name != "r7":
+                lengths_ok = lengths_ok & (value > 0)
+        angles, closed = self._solve_angles(J, E, R_z, self._guess(J, E, R_z, guess))
+        state, mount_ok = self._state_from_angles(L, E, angles)
+        return state, lengths_ok & closed & mount_ok
+
+    def _state_from_angles(self, L, E, angles) -> tuple[DoubleWishboneState, Bool[Array, ""]]:
+        """The pose whose 4-bar angles are `angles = (β5, β7, β8)`: `(state, mount_ok)`,
+        `mount_ok` false where the damper mount meets `L`."""
+        beta5, beta7, beta8 = angles[0], angles[1], angles[2]
+        beta6, beta1, mount_ok = _damper_unchecked(self.r1, self.r2, L, E, beta5)
+        G_y = E[0] + self.r4 * jnp.cos(beta5)
+        R_y = G_y + self.r7 * jnp.cos(beta8 + self.rho4)
+        state = DoubleWishboneState(
+            beta5=beta5, beta6=beta6, beta7=beta7, beta8=beta8, beta1=beta1, R_y=R_y
+        )
+        return state, mount_ok
+
     @eqx.filter_jit
     def position_outputs(
         self, J: ArrayLike, L: ArrayLike, E: ArrayLike, R_z: ArrayLike, guess=None
@@ -417,10 +461,15 @@ class DoubleWishbone(eqx.Module):
         return jnp.stack([st.beta5, st.beta6, st.beta7, st.beta8, st.beta1, st.R_y])
 
     @eqx.filter_jit
-    def kinematic_matrix(self, state: DoubleWishboneState) -> Float[Array, "6 7"]:
+    def kinematic_matrix(
+        self, state: DoubleWishboneState, *, check: bool = True
+    ) -> Float[Array, "6 7"]:
         """`A_m` of eq. (4.44):
-        `[ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] = A_m [v_Jy, v_Jz, v_Ly, v_Lz, v_Ey, v_Ez, v_Rz]`."""
-        return DOUBLE_WISHBONE_LOOPS((self, state)).kinematic_matrix
+        `[ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] = A_m [v_Jy, v_Jz, v_Ly, v_Lz, v_Ey, v_Ez, v_Rz]`.
+
+        `check` as in [`SwingAxle.kinematic_matrix`][]: `check=False` skips the run-time checks
+        of singular poses."""
+        return DOUBLE_WISHBONE_LOOPS((self, state, check), check=check).kinematic_matrix
 
     def causality_determinants(self, state: DoubleWishboneState) -> dict[str, Float[Array, ""]]:
         """`det M0`-type quantities whose zeros are singular poses: lower/upper arm vertical,
