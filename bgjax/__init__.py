@@ -57,6 +57,7 @@ from ._kinematics import (
     SwingAxle as SwingAxle,
     SwingAxleState as SwingAxleState,
     VelocityConstraint as VelocityConstraint,
+    kinematic_curves as kinematic_curves,
     mobility as mobility,
     reduce_to_swing_axle as reduce_to_swing_axle,
     rigid_body_constraint as rigid_body_constraint,

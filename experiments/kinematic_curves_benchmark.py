@@ -213,7 +213,7 @@ def _median_call(fn: Callable[[], object], repeats: int) -> float:
 
 
 def _cases(config: CurvesConfig):
-    from bgjax._kinematics import DoubleWishbone, SwingAxle
+    from bgjax import DoubleWishbone, SwingAxle
 
     travel = np.linspace(*config.travel_range, config.n_travel)
     common = dict(wheel_radius=WHEEL_RADIUS, spring_rate=SPRING_RATE)
@@ -237,7 +237,7 @@ def _cases(config: CurvesConfig):
 def _measure(case: dict, config: CurvesConfig) -> dict:
     import jax
 
-    from bgjax._kinematics import kinematic_curves
+    from bgjax import kinematic_curves
 
     mechanism, points, travel, common = (case[k] for k in ("mechanism", "points", "travel",
                                                            "common"))  # fmt: skip
