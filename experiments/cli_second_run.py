@@ -8,7 +8,7 @@ alone (which imports JAX). Commands: `bgjax kinematics`, `bgjax fit` of the ship
 half-car sample, and `bgjax fit` of a 7-DOF full-car run written here with
 `bgjax.save_ride_data`.
 
-`--quick` proves the script runs: `import bgjax` and `bgjax vehicle` (no compilation) twice.
+`--quick` proves the script runs: `import bgjax` and `bgjax vehicle` (no compilation) once.
 
     python -m experiments.cli_second_run [--quick] [--out DIR] [--force]
 """
@@ -92,7 +92,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         for i, (label, argv) in enumerate(commands.items()):
             cache_env = dict(env, BGJAX_CACHE_DIR=str(scratch / f"cache{i}"))
             first = _timed(argv, cache_env)
-            second = _timed(argv, cache_env)
+            # A quick run proves the command runs; timing it twice would prove nothing more.
+            second = first if quick else _timed(argv, cache_env)
             rows[label] = {"first_s": first, "second_s": second, "ratio": second / first}
     # A quick run compiles nothing: its ratio is no measurement of the cache.
     targets = {} if quick else {f"{k}: second run <= 40 % of the first": v["ratio"] <= 0.4
