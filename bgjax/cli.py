@@ -428,10 +428,14 @@ def configure_process(cache_dir: str | None = None) -> str | None:
     """
     if "EQX_ON_ERROR" not in os.environ:
         # equinox reads the variable into this module global when it is imported (here,
-        # already: with the package); its error functions look it up at each call.
-        import equinox._errors
-
-        equinox._errors.EQX_ON_ERROR = "nan"
+        # already: with the package); its error functions look it up at each call. Where a
+        # later equinox keeps it elsewhere, the checks stay as they are (and uncached).
+        try:
+            import equinox._errors as errors
+        except ImportError:
+            errors = None
+        if errors is not None and hasattr(errors, "EQX_ON_ERROR"):
+            errors.EQX_ON_ERROR = "nan"
     cache = cache_dir if cache_dir is not None else os.environ.get("BGJAX_CACHE_DIR")
     if cache is None:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
