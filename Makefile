@@ -19,6 +19,7 @@ demo: $(STAMP)
 # shared fixtures and compiled functions are built once.
 test: $(STAMP)
 	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP)

@@ -34,23 +34,29 @@ def kinematics(args: argparse.Namespace) -> int:
     import bgjax
 
     axle = bgjax.SwingAxle(r1=0.25, r2=0.20, r4=0.40)
-    dw = bgjax.DoubleWishbone(r1=0.25, r2=0.20, r4=0.40, r5=0.30, r7=0.10, r8=0.30414,
-                              rho4=-1.7359)
+    dw = bgjax.DoubleWishbone(r1=0.25, r2=0.20, r4=0.40, r5=0.30, r7=0.10, r8=0.30414, rho4=-1.7359)
     # Both mechanisms in one compiled program: eagerly, each small operation would be a
     # program of its own (compiled, and looked up in the cache, one by one).
     (st, a_sa, err_sa), (st_dw, a_dw, err_dw) = jax.jit(_kinematic_checks)(axle, dw)
     err_sa, err_dw = float(err_sa), float(err_dw)
-    print("Swing axle (r1 = 0.25, r2 = 0.20, r4 = 0.40 m), L = (0.25, 0.45), E = (0, 0), "
-          "G_z = 0.02 m")
-    print(f"  pose: beta5 = {float(st.beta5):.5f}, beta6 = {float(st.beta6):.5f}, "
-          f"beta1 = {float(st.beta1):.5f}, G_y = {float(st.G_y):.5f}")
+    print(
+        "Swing axle (r1 = 0.25, r2 = 0.20, r4 = 0.40 m), L = (0.25, 0.45), E = (0, 0), G_z = 0.02 m"
+    )
+    print(
+        f"  pose: beta5 = {float(st.beta5):.5f}, beta6 = {float(st.beta6):.5f}, "
+        f"beta1 = {float(st.beta1):.5f}, G_y = {float(st.G_y):.5f}"
+    )
     print("  A_m (eq. 4.37), by loop elimination:")
     print(_format_matrix(a_sa, axle.output_names, axle.input_names))
     print(f"  max |A_m - jacfwd(position kinematics)| = {err_sa:.2e}\n")
-    print("Double wishbone (r5 = 0.30, r7 = 0.10, r8 = 0.304 m, rho4 = -1.736 rad), "
-          "J = (0.05, 0.30), R_z = 0.02 m")
-    print(f"  pose: beta5 = {float(st_dw.beta5):.5f}, beta7 = {float(st_dw.beta7):.5f}, "
-          f"beta8 = {float(st_dw.beta8):.5f}, R_y = {float(st_dw.R_y):.5f}")
+    print(
+        "Double wishbone (r5 = 0.30, r7 = 0.10, r8 = 0.304 m, rho4 = -1.736 rad), "
+        "J = (0.05, 0.30), R_z = 0.02 m"
+    )
+    print(
+        f"  pose: beta5 = {float(st_dw.beta5):.5f}, beta7 = {float(st_dw.beta7):.5f}, "
+        f"beta8 = {float(st_dw.beta8):.5f}, R_y = {float(st_dw.R_y):.5f}"
+    )
     print("  A_m (eq. 4.44), by loop elimination:")
     print(_format_matrix(a_dw, dw.output_names, dw.input_names))
     print(f"  max |A_m - jacfwd(position kinematics)| = {err_dw:.2e}")
@@ -87,8 +93,10 @@ _MODELS = {
 _DEFAULT_FREE = {"quarter-car": "k_s,b_s", "half-car": "k_1,k_2,b_1,b_2", "full-car": "k_s,b_s"}
 _SAMPLE_START = 1.3  # the sample fit starts 30 % off the truth (alternately above and below)
 # `bgjax vehicle --model`: the fit's models, and the half car with its nonlinear kinematics
-_TEMPLATES = {**{name: factory for name, (factory, _) in _MODELS.items()},
-              "nonlinear-half-car": "example_nonlinear_half_car"}
+_TEMPLATES = {
+    **{name: factory for name, (factory, _) in _MODELS.items()},
+    "nonlinear-half-car": "example_nonlinear_half_car",
+}
 
 
 def _model_name(vehicle) -> str:
@@ -96,8 +104,12 @@ def _model_name(vehicle) -> str:
     car's)."""
     import bgjax
 
-    for cls, name in ((bgjax.QuarterCar, "quarter-car"), (bgjax.HalfCar, "half-car"),
-                      (bgjax.NonlinearHalfCar, "half-car"), (bgjax.FullCar, "full-car")):
+    for cls, name in (
+        (bgjax.QuarterCar, "quarter-car"),
+        (bgjax.HalfCar, "half-car"),
+        (bgjax.NonlinearHalfCar, "half-car"),
+        (bgjax.FullCar, "full-car"),
+    ):
         if isinstance(vehicle, cls):
             return name
     raise _UsageError(f"a {type(vehicle).__name__} is not a vehicle the command line fits")
@@ -114,8 +126,10 @@ def _start_vehicle(args, default_model: str):
     vehicle = bgjax.load_vehicle(args.vehicle)
     name = _model_name(vehicle)
     if args.model is not None and args.model != name:
-        raise _UsageError(f"--model {args.model} does not match --vehicle {args.vehicle}, which "
-                          f"holds a {type(vehicle).__name__} (--model {name}); leave --model out")
+        raise _UsageError(
+            f"--model {args.model} does not match --vehicle {args.vehicle}, which "
+            f"holds a {type(vehicle).__name__} (--model {name}); leave --model out"
+        )
     return vehicle, name
 
 
@@ -149,8 +163,7 @@ def _check_free(model, model_name: str, paths, option: str) -> None:
         if path in known:
             continue
         names = [p for p in known if "." not in p and "[" not in p]
-        parts = list(dict.fromkeys(p.split(".")[0].split("[")[0] for p in known
-                                   if p not in names))
+        parts = list(dict.fromkeys(p.split(".")[0].split("[")[0] for p in known if p not in names))
         into = f", or a path into {', '.join(parts)}" if parts else ""
         raise _UsageError(
             f"{option}: {path!r} is not a parameter of the {model_name} model "
@@ -186,11 +199,13 @@ def _read_starts(path: str, free_paths) -> dict:
     try:
         starts = json.loads(Path(path).read_text(encoding="utf-8"))
     except json.JSONDecodeError as error:
-        raise _UsageError(f"{path}: not valid JSON: {error.msg} (line {error.lineno}, column "
-                          f"{error.colno})") from None
+        raise _UsageError(
+            f"{path}: not valid JSON: {error.msg} (line {error.lineno}, column {error.colno})"
+        ) from None
     if not isinstance(starts, dict):
-        raise _UsageError(f"{path}: the start values must be a JSON object "
-                          '{"parameter": value, ...}')
+        raise _UsageError(
+            f'{path}: the start values must be a JSON object {{"parameter": value, ...}}'
+        )
     for name in starts:
         if name not in free_paths:
             raise _UsageError(
@@ -225,12 +240,16 @@ def fit_command(args: argparse.Namespace) -> int:
         truth = record["truth"]
         model, model_name = _start_vehicle(args, sample_model)
         if model_name != sample_model:
-            raise _UsageError(f"the sample dataset is {sample_model} ride data, which a "
-                              f"{type(model).__name__} (--model {model_name}) does not fit; "
-                              "give ride data to fit")
+            raise _UsageError(
+                f"the sample dataset is {sample_model} ride data, which a "
+                f"{type(model).__name__} (--model {model_name}) does not fit; "
+                "give ride data to fit"
+            )
         free = args.free or ",".join(record["free"])
-        print(f"No data given: fitting the sample dataset ({data.name}), a {model_name} with "
-              f"known parameters.")
+        print(
+            f"No data given: fitting the sample dataset ({data.name}), a {model_name} with "
+            f"known parameters."
+        )
     else:
         data = Path(args.data)
         model, model_name = _start_vehicle(args, "full-car")
@@ -247,12 +266,17 @@ def fit_command(args: argparse.Namespace) -> int:
     if args.start:
         starts = _read_starts(args.start, free_paths)
     elif truth is not None and args.vehicle is None:
-        starts = {p: truth[p] * (_SAMPLE_START if i % 2 == 0 else 1 / _SAMPLE_START)
-                  for i, p in enumerate(free_paths) if p in truth}
+        starts = {
+            p: truth[p] * (_SAMPLE_START if i % 2 == 0 else 1 / _SAMPLE_START)
+            for i, p in enumerate(free_paths)
+            if p in truth
+        }
         for p, bounds in free_spec.items():  # keep the start inside its bounds
             if bounds is not None and p in starts:
-                starts[p] = min(max(starts[p], bounds[0] + 0.05 * (bounds[1] - bounds[0])),
-                                bounds[1] - 0.05 * (bounds[1] - bounds[0]))
+                starts[p] = min(
+                    max(starts[p], bounds[0] + 0.05 * (bounds[1] - bounds[0])),
+                    bounds[1] - 0.05 * (bounds[1] - bounds[0]),
+                )
     else:
         starts = {}
     try:
@@ -270,9 +294,15 @@ def fit_command(args: argparse.Namespace) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", bgjax.IdentifiabilityWarning)
-            result = bgjax.fit(model, runs, free=free_spec, initial_state=args.initial_state,
-                               max_steps=args.max_steps, n_starts=args.starts,
-                               progress=progress)
+            result = bgjax.fit(
+                model,
+                runs,
+                free=free_spec,
+                initial_state=args.initial_state,
+                max_steps=args.max_steps,
+                n_starts=args.starts,
+                progress=progress,
+            )
     finally:
         bar.close()
     for w in caught:
@@ -283,8 +313,16 @@ def fit_command(args: argparse.Namespace) -> int:
     extra = {"model": model_name, "data": str(data), "layout": layout}
     if args.vehicle is not None:
         extra["vehicle"] = str(args.vehicle)
-    bgjax.write_fit_report(out, result, runs, simulated, units=bgjax.PARAMETER_UNITS,
-                           truth=truth, force=args.force, extra=extra)
+    bgjax.write_fit_report(
+        out,
+        result,
+        runs,
+        simulated,
+        units=bgjax.PARAMETER_UNITS,
+        truth=truth,
+        force=args.force,
+        extra=extra,
+    )
     print(f"report written to {out}/ (result.json, table.txt, plots)")
     return 0 if result.converged else 1
 
@@ -305,39 +343,56 @@ def design_command(args: argparse.Namespace) -> int:
         raise _UsageError(f"output folder {out} exists; pass --force to replace it")
     vehicle, model_name = _start_vehicle(args, "quarter-car")
     if isinstance(vehicle, bgjax.NonlinearHalfCar):
-        raise _UsageError(f"--vehicle {args.vehicle}: design works on the linear models "
-                          "(QuarterCar, HalfCar, FullCar), not on a NonlinearHalfCar")
+        raise _UsageError(
+            f"--vehicle {args.vehicle}: design works on the linear models "
+            "(QuarterCar, HalfCar, FullCar), not on a NonlinearHalfCar"
+        )
     classes = [c.strip().upper() for c in args.road_classes.split(",") if c.strip()]
     if not classes or any(len(c) != 1 or c not in "ABCDEFGH" for c in classes):
-        raise _UsageError(f"--road-classes must be ISO 8608 classes A to H, comma-separated, "
-                          f"got {args.road_classes!r}")
+        raise _UsageError(
+            f"--road-classes must be ISO 8608 classes A to H, comma-separated, "
+            f"got {args.road_classes!r}"
+        )
     try:
         speeds = [float(v) for v in args.speeds.split(",")]
     except ValueError:
-        raise _UsageError(f"--speeds must be comma-separated numbers [m/s], got "
-                          f"{args.speeds!r}") from None
+        raise _UsageError(
+            f"--speeds must be comma-separated numbers [m/s], got {args.speeds!r}"
+        ) from None
     free = _parse_free(args.free or _DEFAULT_FREE[model_name])
     _check_free(vehicle, model_name, free, "--free")
     bgjax.ParameterSpace(vehicle, free)
-    roads = [bgjax.iso8608_profile(jax.random.key(i), length=args.road_length, spacing=0.05,
-                                   road_class=c, tracks=bgjax.IndependentTracks())
-             for i, c in enumerate(classes)]
+    roads = [
+        bgjax.iso8608_profile(
+            jax.random.key(i),
+            length=args.road_length,
+            spacing=0.05,
+            road_class=c,
+            tracks=bgjax.IndependentTracks(),
+        )
+        for i, c in enumerate(classes)
+    ]
     # the rear wheels follow the front ones over the vehicle's own wheelbase
     wheelbase = float(vehicle.a + vehicle.b) if isinstance(vehicle, bgjax.FullCar) else None
     kw = dict(
         free=free,
-        limits={"working_space_rms": args.max_working_space,
-                "tyre_load_ratio": args.max_tyre_load},
-        steps=args.steps, road_labels=[f"class {c}" for c in classes],
+        limits={"working_space_rms": args.max_working_space, "tyre_load_ratio": args.max_tyre_load},
+        steps=args.steps,
+        road_labels=[f"class {c}" for c in classes],
         wheelbase=wheelbase,
     )
     result = bgjax.design(vehicle, roads, speeds, progress=True, **kw)
     print(result.format_table())
     front = None
     if args.pareto_points > 1:
-        front = bgjax.pareto_front(vehicle, roads, speeds,
-                                   weights=np.linspace(0.0, 1.0, args.pareto_points),
-                                   progress=True, **kw)
+        front = bgjax.pareto_front(
+            vehicle,
+            roads,
+            speeds,
+            weights=np.linspace(0.0, 1.0, args.pareto_points),
+            progress=True,
+            **kw,
+        )
         print(front.format_table())
     extra = {"model": model_name, "road_classes": classes, "speeds": speeds}
     if args.vehicle is not None:
@@ -356,12 +411,16 @@ def vehicle_command(args: argparse.Namespace) -> int:
     import bgjax
 
     if args.suspensions != "direct" and args.model != "full-car":
-        raise _UsageError(f"--suspensions {args.suspensions} is for --model full-car; the "
-                          f"{args.model}'s geometry is part of its parameters")
+        raise _UsageError(
+            f"--suspensions {args.suspensions} is for --model full-car; the "
+            f"{args.model}'s geometry is part of its parameters"
+        )
     factory = getattr(bgjax, _TEMPLATES[args.model])
     vehicle = factory(args.suspensions) if args.model == "full-car" else factory()
-    description = (f"bgjax vehicle file: the example {args.model} (bgjax vehicle --model "
-                   f"{args.model}); edit the values, in SI units, to describe your own car")
+    description = (
+        f"bgjax vehicle file: the example {args.model} (bgjax vehicle --model "
+        f"{args.model}); edit the values, in SI units, to describe your own car"
+    )
     if args.out is None:
         sys.stdout.write(bgjax.vehicle_to_json(vehicle, description=description))
         return 0
@@ -460,65 +519,110 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--debug", action="store_true", help=debug_help)
     # also after the subcommand; SUPPRESS keeps a subcommand from resetting `bgjax --debug`
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help=debug_help)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("kinematics", parents=[common],
-                       help="kinematic matrices of both suspensions, checked")
+    p = sub.add_parser(
+        "kinematics", parents=[common], help="kinematic matrices of both suspensions, checked"
+    )
     p.set_defaults(func=kinematics)
     p = sub.add_parser("fit", parents=[common], help="fit suspension parameters to ride data")
-    p.add_argument("data", nargs="?", default=None,
-                   help="ride-data file or folder (default: the package's sample dataset)")
-    p.add_argument("--model", choices=sorted(_MODELS), default=None,
-                   help="the model whose ride data DATA holds (default: the --vehicle file's "
-                        "model, else full-car)")
-    p.add_argument("--vehicle", default=None,
-                   help="vehicle file (JSON or TOML) to start from, instead of the example car "
-                        "of --model (`bgjax vehicle` writes one)")
-    p.add_argument("--free", default=None,
-                   help="comma-separated parameters to fit, optionally with bounds: "
-                        "k_1,b_1,alpha=0.1:1.5")
-    p.add_argument("--start", default=None,
-                   help="JSON file of start values of free parameters {\"k_s\": 25000, ...}")
-    p.add_argument("--initial-state", choices=("estimate", "equilibrium"), default="estimate",
-                   help="what each run starts from: 'estimate' (default): an unknown state, "
-                        "estimated per run; 'equilibrium': static equilibrium on the road "
-                        "(for runs that begin at rest)")
+    p.add_argument(
+        "data",
+        nargs="?",
+        default=None,
+        help="ride-data file or folder (default: the package's sample dataset)",
+    )
+    p.add_argument(
+        "--model",
+        choices=sorted(_MODELS),
+        default=None,
+        help="the model whose ride data DATA holds (default: the --vehicle file's "
+        "model, else full-car)",
+    )
+    p.add_argument(
+        "--vehicle",
+        default=None,
+        help="vehicle file (JSON or TOML) to start from, instead of the example car "
+        "of --model (`bgjax vehicle` writes one)",
+    )
+    p.add_argument(
+        "--free",
+        default=None,
+        help="comma-separated parameters to fit, optionally with bounds: k_1,b_1,alpha=0.1:1.5",
+    )
+    p.add_argument(
+        "--start",
+        default=None,
+        help='JSON file of start values of free parameters {"k_s": 25000, ...}',
+    )
+    p.add_argument(
+        "--initial-state",
+        choices=("estimate", "equilibrium"),
+        default="estimate",
+        help="what each run starts from: 'estimate' (default): an unknown state, "
+        "estimated per run; 'equilibrium': static equilibrium on the road "
+        "(for runs that begin at rest)",
+    )
     p.add_argument("--out", default="bgjax-fit", help="output folder (default: bgjax-fit)")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.add_argument("--max-steps", type=int, default=100)
     p.add_argument("--starts", type=int, default=1, help="number of random starts")
     p.set_defaults(func=fit_command)
-    p = sub.add_parser("design", parents=[common],
-                       help="optimise suspension parameters for ride comfort")
-    p.add_argument("--model", choices=sorted(_MODELS), default=None,
-                   help="default: the --vehicle file's model, else quarter-car")
-    p.add_argument("--vehicle", default=None,
-                   help="vehicle file (JSON or TOML) to start from, instead of the example car "
-                        "of --model")
+    p = sub.add_parser(
+        "design", parents=[common], help="optimise suspension parameters for ride comfort"
+    )
+    p.add_argument(
+        "--model",
+        choices=sorted(_MODELS),
+        default=None,
+        help="default: the --vehicle file's model, else quarter-car",
+    )
+    p.add_argument(
+        "--vehicle",
+        default=None,
+        help="vehicle file (JSON or TOML) to start from, instead of the example car of --model",
+    )
     p.add_argument("--free", default=None, help="comma-separated parameters (with lo:hi)")
     p.add_argument("--road-classes", default="B,C,D", help="ISO 8608 classes, e.g. B,C,D")
     p.add_argument("--road-length", type=float, default=100.0, help="metres per road")
     p.add_argument("--speeds", default="10,20,30", help="m/s, comma-separated")
-    p.add_argument("--max-working-space", type=float, default=0.012,
-                   help="RMS suspension working space limit [m]")
-    p.add_argument("--max-tyre-load", type=float, default=0.3,
-                   help="dynamic tyre load RMS / static load limit")
+    p.add_argument(
+        "--max-working-space",
+        type=float,
+        default=0.012,
+        help="RMS suspension working space limit [m]",
+    )
+    p.add_argument(
+        "--max-tyre-load", type=float, default=0.3, help="dynamic tyre load RMS / static load limit"
+    )
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--pareto-points", type=int, default=0,
-                   help="also compute a comfort / road-holding Pareto front of N points")
+    p.add_argument(
+        "--pareto-points",
+        type=int,
+        default=0,
+        help="also compute a comfort / road-holding Pareto front of N points",
+    )
     p.add_argument("--out", default="bgjax-design")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=design_command)
-    p = sub.add_parser("vehicle", parents=[common],
-                       help="write a vehicle file to start from (every parameter, unit and "
-                            "meaning)")
-    p.add_argument("--model", choices=sorted(_TEMPLATES), default="full-car",
-                   help="the model whose example car the template holds (default: full-car)")
-    p.add_argument("--suspensions", choices=("direct", "swing-axle", "double-wishbone"),
-                   default="direct", help="the full car's corner modules (default: direct)")
-    p.add_argument("--out", default=None,
-                   help="file to write (.json; default: standard output)")
+    p = sub.add_parser(
+        "vehicle",
+        parents=[common],
+        help="write a vehicle file to start from (every parameter, unit and meaning)",
+    )
+    p.add_argument(
+        "--model",
+        choices=sorted(_TEMPLATES),
+        default="full-car",
+        help="the model whose example car the template holds (default: full-car)",
+    )
+    p.add_argument(
+        "--suspensions",
+        choices=("direct", "swing-axle", "double-wishbone"),
+        default="direct",
+        help="the full car's corner modules (default: direct)",
+    )
+    p.add_argument("--out", default=None, help="file to write (.json; default: standard output)")
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.set_defaults(func=vehicle_command)
     args = parser.parse_args(argv)

@@ -16,8 +16,17 @@ import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-__all__ = ["check_finite", "default_out_dir", "figure_png", "jit_if_quick", "quick_compilation",
-           "refuse_existing", "run_cli", "write_atomic", "write_outputs"]
+__all__ = [
+    "check_finite",
+    "default_out_dir",
+    "figure_png",
+    "jit_if_quick",
+    "quick_compilation",
+    "refuse_existing",
+    "run_cli",
+    "write_atomic",
+    "write_outputs",
+]
 
 #: The message of `refuse_existing`; `{path}` is the existing path.
 EXISTS_MESSAGE = "{path} exists; pass force=True (--force) to replace it"

@@ -21,7 +21,8 @@ __all__ = ["FULL_CAR_CHANNELS", "full_car_matrices", "iso8608_tracks", "simulate
 
 CORNERS = ("FL", "FR", "RL", "RR")
 FULL_CAR_CHANNELS = ("heave_acceleration", "roll_acceleration", "pitch_acceleration") + tuple(
-    f"suspension_deflection_{c}" for c in CORNERS)
+    f"suspension_deflection_{c}" for c in CORNERS
+)
 # ISO 8608 class roughness G_d(n0) [m³] at n0 = 0.1 cycles/m (geometric class means).
 ISO8608_ROUGHNESS = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
 

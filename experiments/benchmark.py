@@ -434,7 +434,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
 
         progress("road profiles")
         inputs = (jax.jit(make_inputs) if config.compiled_setup else make_inputs)(
-            jax.random.key(config.seed))
+            jax.random.key(config.seed)
+        )
         keys = jax.random.split(jax.random.key(config.seed + 1), config.n_profiles)
         batch = jax.jit(jax.vmap(make_inputs))(keys)
         ts = np.asarray(inputs.ts)
@@ -570,7 +571,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         # ratio see the same load (the medians above were taken minutes apart).
         progress("bgjax one profile and lsim, timed in turn")
         results["single_vs_lsim_paired"] = paired_speedup(
-            lambda: _block(single(car, inputs)), lsim, pairs=config.repeats_fast)
+            lambda: _block(single(car, inputs)), lsim, pairs=config.repeats_fast
+        )
 
         progress("gradient of the mean squared heave acceleration")
 
@@ -631,8 +633,16 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
     for key, description, threshold, kind in TARGETS:
         value = measured[key]
         if value is None:  # not measured in this run (the forward timing of a quick run)
-            targets.append(dict(key=key, target=description, threshold=threshold,
-                                measured=None, factor_of_target=None, status="SKIP"))
+            targets.append(
+                dict(
+                    key=key,
+                    target=description,
+                    threshold=threshold,
+                    measured=None,
+                    factor_of_target=None,
+                    status="SKIP",
+                )
+            )
             continue
         ok = value <= threshold if kind == "max" else value >= threshold
         # How far off: the factor by which the measurement misses (or beats) the target.
@@ -745,7 +755,8 @@ def markdown_table(results: dict) -> str:
         f"{_fmt(pair['speedup'])} (median of the rounds' ratios; range "
         f"{_fmt(pair['ratio_min'])}–{_fmt(pair['ratio_max'])}).",
         "",
-        "| target | measured | status |", "|---|---:|---|",
+        "| target | measured | status |",
+        "|---|---:|---|",
     ]
     for t in results["targets"]:
         lines.append(f"| {t['target']} | {_fmt(t['measured'])} | {t['status']} |")
@@ -779,8 +790,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     refuse_existing(names, force)  # refuse before spending minutes on the run
     config = BenchmarkConfig.quick() if quick else BenchmarkConfig()
     with quick_compilation(quick):
-        results = run_benchmark(config,
-                                progress=lambda s: print(f"[benchmark] {s}", flush=True))
+        results = run_benchmark(config, progress=lambda s: print(f"[benchmark] {s}", flush=True))
     results["quick"] = quick
     check_finite(results, label="benchmark result ")
     table = markdown_table(results)
@@ -793,8 +803,13 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(
-        main, "benchmark", __doc__, quick_help="1 s of road, 16 profiles",
-        out_help="output folder (default: a new timestamped folder under out/benchmark/)",
-        force_help="replace existing result files in --out",
-    ))
+    sys.exit(
+        run_cli(
+            main,
+            "benchmark",
+            __doc__,
+            quick_help="1 s of road, 16 profiles",
+            out_help="output folder (default: a new timestamped folder under out/benchmark/)",
+            force_help="replace existing result files in --out",
+        )
+    )

@@ -41,19 +41,30 @@ def _full_car_data(folder: Path) -> Path:
     import bgjax
 
     car = bgjax.example_full_car()
-    road = bgjax.iso8608_profile(jax.random.key(0), length=300.0, spacing=0.075,
-                                 road_class="C", tracks=bgjax.IndependentTracks())
+    road = bgjax.iso8608_profile(
+        jax.random.key(0),
+        length=300.0,
+        spacing=0.075,
+        road_class="C",
+        tracks=bgjax.IndependentTracks(),
+    )
     inputs = bgjax.wheel_inputs(road, 15.0, layout="full_car", wheelbase=2.6)
     n = 4001
-    inputs = bgjax.WheelInputs(ts=inputs.ts[:n], elevation=inputs.elevation[:n],
-                               elevation_rate=inputs.elevation_rate[:n],
-                               jump_ts=inputs.jump_ts[:0], wheel_names=inputs.wheel_names)
+    inputs = bgjax.WheelInputs(
+        ts=inputs.ts[:n],
+        elevation=inputs.elevation[:n],
+        elevation_rate=inputs.elevation_rate[:n],
+        jump_ts=inputs.jump_ts[:0],
+        wheel_names=inputs.wheel_names,
+    )
     channels = ("heave_acceleration", "roll_acceleration", "pitch_acceleration") + tuple(
-        f"suspension_deflection_{c}" for c in bgjax.CORNERS)
+        f"suspension_deflection_{c}" for c in bgjax.CORNERS
+    )
     sim = np.asarray(bgjax.simulate(car, inputs, outputs=channels).outputs)
     meas = sim + 0.05 * sim.std(axis=0) * np.random.default_rng(0).normal(size=sim.shape)
-    run = bgjax.RideRun(inputs, meas, channels, ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4,
-                        name="full_car_run")
+    run = bgjax.RideRun(
+        inputs, meas, channels, ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4, name="full_car_run"
+    )
     path = folder / "full_car_run.csv"
     bgjax.save_ride_data(path, run)
     return path
@@ -98,14 +109,19 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     # A quick run compiles nothing: its ratio is no measurement of the cache.
     targets = {} if quick else {f"{k}: second run <= 40 % of the first": v["ratio"] <= 0.4
                                 for k, v in rows.items()}  # fmt: skip
-    results = {"quick": quick, "import_bgjax_s": import_s, "commands": rows,
-               "targets": targets}
-    lines = [f"# Command line: first and second run ({'quick' if quick else 'full'})", "",
-             f"`import bgjax` alone: {import_s:.2f} s", "",
-             "| command | first run [s] | second run [s] | second / first |",
-             "|---|---:|---:|---:|"]
-    lines += [f"| {k} | {v['first_s']:.2f} | {v['second_s']:.2f} | {100 * v['ratio']:.0f} % |"
-              for k, v in rows.items()]
+    results = {"quick": quick, "import_bgjax_s": import_s, "commands": rows, "targets": targets}
+    lines = [
+        f"# Command line: first and second run ({'quick' if quick else 'full'})",
+        "",
+        f"`import bgjax` alone: {import_s:.2f} s",
+        "",
+        "| command | first run [s] | second run [s] | second / first |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {k} | {v['first_s']:.2f} | {v['second_s']:.2f} | {100 * v['ratio']:.0f} % |"
+        for k, v in rows.items()
+    ]
     lines += [""] + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()]
     table = "\n".join(lines) + "\n"
     files = write_outputs(names, (json.dumps(results, indent=1) + "\n", table))

@@ -35,17 +35,23 @@ jax.config.update("jax_enable_x64", True)
 import bgjax  # noqa: E402
 from bgjax._design import design, pareto_front, write_design_report  # noqa: E402
 
-FREE = {"k_1": None, "k_2": None, "b_1": None, "b_2": None,
-        # sin(alpha) is all the linear model sees: the bounds pick the inboard-leaning branch
-        "alpha": (0.1, 1.5707963267948966),
-        "l_m": (0.05, 0.41)}  # the mount stays on the arm (l = 0.42 m)
+FREE = {
+    "k_1": None,
+    "k_2": None,
+    "b_1": None,
+    "b_2": None,
+    # sin(alpha) is all the linear model sees: the bounds pick the inboard-leaning branch
+    "alpha": (0.1, 1.5707963267948966),
+    "l_m": (0.05, 0.41),
+}  # the mount stays on the arm (l = 0.42 m)
 # On every road and speed: RMS working space [m], dynamic tyre load over static load.
 LIMITS = {"working_space_rms": 0.012, "tyre_load_ratio": 0.9}
 CLASSES = ("B", "C", "D")
 
 
-def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
-         force: bool = False) -> Path:
+def main(
+    quick: bool = False, out_dir: str | os.PathLike | None = None, force: bool = False
+) -> Path:
     """Run the design and the Pareto sweep and write the report; returns its folder.
 
     - `quick`: 10 m roads, two speeds, 25 steps, three weights and no separate design,
@@ -58,31 +64,43 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None,
     # refuse before spending minutes on the run
     refuse_existing([out], force, "output folder {path} exists; pass --force to replace it")
     length, speeds = (10.0, [10.0, 30.0]) if quick else (100.0, [10.0, 20.0, 30.0])
-    steps, weights = (25, np.array([0.0, 0.5, 1.0])) if quick else (
-        300, np.linspace(0.0, 1.0, 9))
+    steps, weights = (25, np.array([0.0, 0.5, 1.0])) if quick else (300, np.linspace(0.0, 1.0, 9))
     # A class's roughness as an argument: in a quick run, one compilation for all three roads.
-    profile = jit_if_quick(quick, lambda key, roughness: bgjax.iso8608_profile(
-        key, length=length, spacing=0.05, roughness=roughness, tracks=bgjax.IndependentTracks()))
-    roads = [profile(jax.random.key(i), bgjax.iso8608_roughness(c))
-             for i, c in enumerate(CLASSES)]
+    profile = jit_if_quick(
+        quick,
+        lambda key, roughness: bgjax.iso8608_profile(
+            key, length=length, spacing=0.05, roughness=roughness, tracks=bgjax.IndependentTracks()
+        ),
+    )
+    roads = [profile(jax.random.key(i), bgjax.iso8608_roughness(c)) for i, c in enumerate(CLASSES)]
     labels = [f"ISO 8608 class {c}" for c in CLASSES]
     car = bgjax.example_half_car()
     common = dict(free=FREE, limits=LIMITS, steps=steps, road_labels=labels)
     result = None
     if not quick:  # quick mode: the batched Pareto run alone (one compilation)
-        print(f"[design_demo] design: {len(roads)} roads x {len(speeds)} speeds, {steps} "
-              "steps", flush=True)
+        print(
+            f"[design_demo] design: {len(roads)} roads x {len(speeds)} speeds, {steps} steps",
+            flush=True,
+        )
         result = design(car, roads, speeds, progress=True, **common)
         print(result.format_table(), flush=True)
-    print(f"[design_demo] Pareto front over {weights.size} weights (one batched run)",
-          flush=True)
+    print(f"[design_demo] Pareto front over {weights.size} weights (one batched run)", flush=True)
     with quick_compilation(quick):
         front = pareto_front(car, roads, speeds, weights=weights, progress=not quick, **common)
     print(front.format_table(), flush=True)
-    folder = write_design_report(out, result, front, force=force,
-                                 extra={"vehicle": "example_half_car", "speeds": speeds,
-                                        "roads": labels, "road_length_m": length,
-                                        "quick": quick})
+    folder = write_design_report(
+        out,
+        result,
+        front,
+        force=force,
+        extra={
+            "vehicle": "example_half_car",
+            "speeds": speeds,
+            "roads": labels,
+            "road_length_m": length,
+            "quick": quick,
+        },
+    )
     print(f"[design_demo] report written to {folder}/")
     return folder
 

@@ -53,8 +53,10 @@ def numpy_full_car(car) -> dict[str, np.ndarray]:
     `q = [z, φ, θ, z_FL, z_FR, z_RL, z_RR]`; corner `c` at `x_c = a, a, −b, −b`,
     `y_c = −t_f/2, t_f/2, −t_r/2, t_r/2`; `u = [F (7), z0 (4), ż0 (4)]`, `E = I_7`.
     """
-    p = {k: np.asarray(getattr(car, k), float) for k in
-         ("m_s", "I_xx", "I_yy", "m_u", "k_s", "b_s", "k_t", "b_t", "a", "b", "t_f", "t_r")}
+    p = {
+        k: np.asarray(getattr(car, k), float)
+        for k in ("m_s", "I_xx", "I_yy", "m_u", "k_s", "b_s", "k_t", "b_t", "a", "b", "t_f", "t_r")
+    }
     x = np.array([p["a"], p["a"], -p["b"], -p["b"]])
     y = 0.5 * np.array([-p["t_f"], p["t_f"], -p["t_r"], p["t_r"]])
     mass = np.diag(np.concatenate([[p["m_s"], p["I_xx"], p["I_yy"]], p["m_u"]]))
@@ -182,37 +184,65 @@ def analyse(n_tyre_scales: int) -> dict:
     shapes = np.asarray(modes.mode_shapes)
     return dict(
         vehicle="bgjax.example_full_car()",
-        parameters={k: np.asarray(getattr(car, k)).tolist() for k in
-                    ("m_s", "I_xx", "I_yy", "m_u", "k_s", "b_s", "k_t", "b_t", "a", "b", "t_f",
-                     "t_r")},  # fmt: skip
+        parameters={
+            k: np.asarray(getattr(car, k)).tolist()
+            for k in (
+                "m_s",
+                "I_xx",
+                "I_yy",
+                "m_u",
+                "k_s",
+                "b_s",
+                "k_t",
+                "b_t",
+                "a",
+                "b",
+                "t_f",
+                "t_r",
+            )
+        },  # fmt: skip
         state_space=dict(
-            A_shape=list(a.shape), B_shape=list(b.shape), C_shape=list(c.shape),
-            D_shape=list(d.shape), states=states, inputs=list(model.input_names),
-            outputs=list(car.output_names), A=a.tolist(), B=b.tolist(),
+            A_shape=list(a.shape),
+            B_shape=list(b.shape),
+            C_shape=list(c.shape),
+            D_shape=list(d.shape),
+            states=states,
+            inputs=list(model.input_names),
+            outputs=list(car.output_names),
+            A=a.tolist(),
+            B=b.tolist(),
             A_rel_difference_vs_numpy=rel(a, ref["A"]),
             B_rel_difference_vs_numpy=rel(b, ref["B_u"]),
-            M_K_B_rel_difference_vs_numpy=max(rel(mass, ref["M"]), rel(stiffness, ref["K"]),
-                                              rel(damping, ref["B"])),
+            M_K_B_rel_difference_vs_numpy=max(
+                rel(mass, ref["M"]), rel(stiffness, ref["K"]), rel(damping, ref["B"])
+            ),
         ),  # fmt: skip
         modes=table,
-        modes_rel_difference_vs_scipy_eigh=float(np.max(
-            np.abs(np.asarray(modes.natural_frequencies) - eigh) / eigh)),
+        modes_rel_difference_vs_scipy_eigh=float(
+            np.max(np.abs(np.asarray(modes.natural_frequencies) - eigh) / eigh)
+        ),
         rigid_tyres=dict(
             model="wheels clamped to the road: heave, roll, pitch on the suspension springs",
             modes=rigid_table,
-            rel_difference_vs_scipy_eigh=float(np.max(np.abs(rigid_f - rigid_eigh)
-                                                      / rigid_eigh)),
+            rel_difference_vs_scipy_eigh=float(np.max(np.abs(rigid_f - rigid_eigh) / rigid_eigh)),
             convergence_of_stiffer_tyres=convergence,
-            coupling_stiffness=dict(heave_roll=float(k_b[0, 1]), roll_pitch=float(k_b[1, 2]),
-                                    heave_pitch=float(k_b[0, 2])),
+            coupling_stiffness=dict(
+                heave_roll=float(k_b[0, 1]),
+                roll_pitch=float(k_b[1, 2]),
+                heave_pitch=float(k_b[0, 2]),
+            ),
             heave_pitch_coupling_a_kf_minus_b_kr=float(
-                car.a * np.sum(np.asarray(car.k_s)[:2]) - car.b * np.sum(np.asarray(car.k_s)[2:])),
+                car.a * np.sum(np.asarray(car.k_s)[:2]) - car.b * np.sum(np.asarray(car.k_s)[2:])
+            ),
         ),  # fmt: skip
         scale_of_K=float(np.max(np.abs(stiffness))),
         decoupling=dict(
             roll_modes=[r["mode"] for r in table if r["dominant_coordinate"] == "roll"],
             max_heave_pitch_content_of_roll_modes=float(
-                np.max(np.abs(shapes[[0, 2]][:, roll_modes]))) if roll_modes else None,
+                np.max(np.abs(shapes[[0, 2]][:, roll_modes]))
+            )
+            if roll_modes
+            else None,
         ),  # fmt: skip
     )
 
@@ -279,8 +309,11 @@ def markdown(results: dict) -> str:
         f"{cs['roll_pitch']:.3g} (roll decouples), heave–pitch {cs['heave_pitch']:.6g} N "
         f"(= −(a Σk_front − b Σk_rear), with a Σk_front − b Σk_rear = "
         f"{rt['heave_pitch_coupling_a_kf_minus_b_kr']:.6g} N: heave and pitch "
-        + ("stay coupled)." if abs(cs["heave_pitch"]) > 1e-9 * results["scale_of_K"]
-           else "decouple)."),  # fmt: skip
+        + (
+            "stay coupled)."
+            if abs(cs["heave_pitch"]) > 1e-9 * results["scale_of_K"]
+            else "decouple)."
+        ),  # fmt: skip
         "",
         "Stiffer tyres converge to the rigid-tyre modes:",
         "",
@@ -293,8 +326,12 @@ def markdown(results: dict) -> str:
                      + f" | {cv['max_rel_difference_to_rigid']:.1e} |")  # fmt: skip
     dc = results["decoupling"]
     worst = dc["max_heave_pitch_content_of_roll_modes"]
-    lines += ["", f"Roll-dominant modes of the 7-DOF car: {dc['roll_modes']}; their largest heave "
-              f"or pitch entry: {'—' if worst is None else format(worst, '.1e')}.", ""]
+    lines += [
+        "",
+        f"Roll-dominant modes of the 7-DOF car: {dc['roll_modes']}; their largest heave "
+        f"or pitch entry: {'—' if worst is None else format(worst, '.1e')}.",
+        "",
+    ]
     return "\n".join(lines)
 
 

@@ -292,8 +292,9 @@ def _telescopic_column_check(rng, n: int) -> dict:
     # Columns 0.2-0.6 m long at any angle, so that the differences stay accurate.
     lengths, angles = rng.uniform(0.2, 0.6, n), rng.uniform(-np.pi, np.pi, n)
     L = rng.uniform(-0.3, 0.3, (n, 2))
-    ends = np.concatenate([L, L + lengths[:, None] * np.stack([np.cos(angles),
-                                                               np.sin(angles)], 1)], 1)
+    ends = np.concatenate(
+        [L, L + lengths[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)], 1
+    )
     libraries = np.asarray(jax.jit(jax.vmap(
         lambda rho, beta: bgjax.telescopic_constraint(rho, beta).kinematic_matrix()
     ))(lengths, angles))  # fmt: skip
@@ -313,12 +314,15 @@ def _telescopic_column_check(rng, n: int) -> dict:
         printed = np.array([[-c, -s, c, s], [s, c, s, c], [rho, -rho, -rho, rho]])
         second = np.array([[-c, -s, c, s], [s, -c, -s, c], [rho, rho, rho, rho]])  # before 4.41
         worst["row1"] = max(worst["row1"], float(np.max(np.abs(printed[0] - truth[0]))))
-        worst["row2_literal"] = max(worst["row2_literal"],
-                                    float(np.max(np.abs(printed[1] - truth[1]))))
-        worst["row2_over_row3"] = max(worst["row2_over_row3"],
-                                      float(np.max(np.abs(printed[1] / printed[2] - truth[1]))))
-        worst["second_print"] = max(worst["second_print"],
-                                    float(np.max(np.abs(second[1] / second[2] - truth[1]))))
+        worst["row2_literal"] = max(
+            worst["row2_literal"], float(np.max(np.abs(printed[1] - truth[1])))
+        )
+        worst["row2_over_row3"] = max(
+            worst["row2_over_row3"], float(np.max(np.abs(printed[1] / printed[2] - truth[1])))
+        )
+        worst["second_print"] = max(
+            worst["second_print"], float(np.max(np.abs(second[1] / second[2] - truth[1])))
+        )
         worst["library"] = max(worst["library"], float(np.max(np.abs(library - truth))))
     ok = (worst["row1"] < 1e-8 and worst["row2_literal"] > 1e-3 and worst["row2_over_row3"] < 1e-8
           and worst["library"] < 1e-8)  # fmt: skip

@@ -55,13 +55,19 @@ def _problem(quick: bool):
     truth = bgjax.example_full_car()
 
     def make_inputs(key):
-        road = bgjax.iso8608_profile(key, length=30.0 if quick else 100.0, spacing=0.05,
-                                     road_class="C", tracks=bgjax.IndependentTracks())
+        road = bgjax.iso8608_profile(
+            key,
+            length=30.0 if quick else 100.0,
+            spacing=0.05,
+            road_class="C",
+            tracks=bgjax.IndependentTracks(),
+        )
         return bgjax.wheel_inputs(road, 10.0, layout="full_car", wheelbase=2.6)
 
     inputs = jit_if_quick(quick, make_inputs)(jax.random.key(2))
     channels = ("heave_acceleration", "roll_acceleration", "pitch_acceleration") + tuple(
-        f"suspension_deflection_{c}" for c in bgjax.CORNERS)
+        f"suspension_deflection_{c}" for c in bgjax.CORNERS
+    )
     want = np.concatenate([np.asarray(truth.k_s), np.asarray(truth.b_s)])
     if quick:  # the scipy route's simulation at the truth (exact for the same input too)
         sim = _lsim_model(truth, inputs, channels)(want)
@@ -69,8 +75,7 @@ def _problem(quick: bool):
         sim = np.asarray(bgjax.simulate(truth, inputs, outputs=channels).outputs)
     rng = np.random.default_rng(3)
     meas = sim + 0.05 * sim.std(axis=0) * rng.normal(size=sim.shape)
-    run = bgjax.RideRun(inputs, meas, channels,
-                        ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4)
+    run = bgjax.RideRun(inputs, meas, channels, ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4)
     sign = np.array([1.0, -1.0, 1.0, -1.0])
     k0 = np.asarray(truth.k_s) * (1 + 0.4 * sign)
     b0 = np.asarray(truth.b_s) * (1 - 0.4 * sign)
@@ -118,8 +123,9 @@ def _scipy_fit(truth, run, channels, p0):
     def residuals(theta):
         return ((simulate(p0 * np.exp(theta)) - meas) * scale).reshape(-1)
 
-    sol = scipy.optimize.least_squares(residuals, np.zeros(p0.size), method="trf",
-                                       x_scale="jac", xtol=1e-10, ftol=1e-12)
+    sol = scipy.optimize.least_squares(
+        residuals, np.zeros(p0.size), method="trf", x_scale="jac", xtol=1e-10, ftol=1e-12
+    )
     return p0 * np.exp(sol.x), int(sol.nfev)
 
 
@@ -134,8 +140,13 @@ def _variable_projection_cost(start, run, rounds: int = 7) -> dict:
 
     def per_iteration(initial_state):
         steps = []
-        bgjax.fit(start, run, free=["k_s", "b_s"], initial_state=initial_state,
-                  progress=lambda n, loss: steps.append(time.perf_counter()))
+        bgjax.fit(
+            start,
+            run,
+            free=["k_s", "b_s"],
+            initial_state=initial_state,
+            progress=lambda n, loss: steps.append(time.perf_counter()),
+        )
         return (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
 
     per_iteration("estimate")  # compile
@@ -182,8 +193,13 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         steps = []
         t = time.perf_counter()
         # The scipy route starts from the static equilibrium (the data do): bgjax the same.
-        first = bgjax.fit(start, run, free=["k_s", "b_s"], initial_state="equilibrium",
-                          progress=lambda n, loss: steps.append(time.perf_counter()))
+        first = bgjax.fit(
+            start,
+            run,
+            free=["k_s", "b_s"],
+            initial_state="equilibrium",
+            progress=lambda n, loss: steps.append(time.perf_counter()),
+        )
         bgjax_total = time.perf_counter() - t
         per_step = (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
         bgjax_iterations = per_step * len(steps)
@@ -203,12 +219,19 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         "samples": int(run.measured.shape[0]),
         "parameters": list(first.labels),
         "truth": want.tolist(),
-        "bgjax": {"estimate": first.estimate.tolist(), "max_relative_error": err_bgjax,
-                  "seconds_including_compile": bgjax_total,
-                  "seconds_iterations_only": bgjax_iterations,
-                  "iterations": first.n_steps},
-        "scipy": {"estimate": scipy_p.tolist(), "max_relative_error": err_scipy,
-                  "seconds": scipy_total, "function_evaluations": nfev},
+        "bgjax": {
+            "estimate": first.estimate.tolist(),
+            "max_relative_error": err_bgjax,
+            "seconds_including_compile": bgjax_total,
+            "seconds_iterations_only": bgjax_iterations,
+            "iterations": first.n_steps,
+        },
+        "scipy": {
+            "estimate": scipy_p.tolist(),
+            "max_relative_error": err_scipy,
+            "seconds": scipy_total,
+            "function_evaluations": nfev,
+        },
         "speedup_excluding_compile": scipy_total / bgjax_iterations,
         "speedup_including_compile": scipy_total / bgjax_total,
     }
@@ -220,21 +243,37 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     }
     if projection is not None:
         results["targets"]["estimated initial state: iteration <= 1.5x"] = (
-            projection["slowdown_per_iteration"] <= 1.5)
-    table = "\n".join([
-        f"# Identification benchmark ({'quick' if quick else 'full'}, "
-        f"{results['samples']} samples, 8 parameters)", "",
-        "| route | seconds | max relative error |", "|---|---:|---:|",
-        f"| bgjax.fit incl. compile | {bgjax_total:.2f} | {err_bgjax:.2e} |",
-        f"| bgjax.fit iterations | {bgjax_iterations:.3f} | |",
-        f"| scipy least_squares over lsim | {scipy_total:.2f} | {err_scipy:.2e} |", "",
-    ] + ([] if projection is None else [
-        "Unknown initial state (variable projection) against the equilibrium assumption, "
-        f"seconds per iteration, {projection['rounds']} alternating rounds:", "",
-        f"- equilibrium: {projection['equilibrium_s']:.4f} s, estimated: "
-        f"{projection['estimate_s']:.4f} s; ratio {projection['slowdown_per_iteration']:.2f} "
-        f"(rounds {projection['ratio_min']:.2f}–{projection['ratio_max']:.2f})", "",
-    ]) + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()] + [""])
+            projection["slowdown_per_iteration"] <= 1.5
+        )
+    table = "\n".join(
+        [
+            f"# Identification benchmark ({'quick' if quick else 'full'}, "
+            f"{results['samples']} samples, 8 parameters)",
+            "",
+            "| route | seconds | max relative error |",
+            "|---|---:|---:|",
+            f"| bgjax.fit incl. compile | {bgjax_total:.2f} | {err_bgjax:.2e} |",
+            f"| bgjax.fit iterations | {bgjax_iterations:.3f} | |",
+            f"| scipy least_squares over lsim | {scipy_total:.2f} | {err_scipy:.2e} |",
+            "",
+        ]
+        + (
+            []
+            if projection is None
+            else [
+                "Unknown initial state (variable projection) against the equilibrium assumption, "
+                f"seconds per iteration, {projection['rounds']} alternating rounds:",
+                "",
+                f"- equilibrium: {projection['equilibrium_s']:.4f} s, estimated: "
+                f"{projection['estimate_s']:.4f} s; "
+                f"ratio {projection['slowdown_per_iteration']:.2f} "
+                f"(rounds {projection['ratio_min']:.2f}–{projection['ratio_max']:.2f})",
+                "",
+            ]
+        )
+        + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()]
+        + [""]
+    )
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"
     files = write_outputs(names, (text.encode(), table.encode()))
     print(table)

@@ -50,7 +50,8 @@ TRUTH = dict(
     k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
 )  # fmt: skip
 LABELS = tuple(f"k_s_{c}" for c in ("FL", "FR", "RL", "RR")) + tuple(
-    f"b_s_{c}" for c in ("FL", "FR", "RL", "RR"))
+    f"b_s_{c}" for c in ("FL", "FR", "RL", "RR")
+)
 WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 CASES = ("white", "coloured")
 SPEED, ROAD_CLASS, NOISE, GAIN_ERROR, LOW_PASS_HZ = 15.0, "C", 0.05, 0.01, 8.0
@@ -135,8 +136,10 @@ def study(seeds, cases=CASES, *, duration: float, rate: float, progress=None, **
                                 start_values(seed), **options))  # fmt: skip
             if progress is not None:
                 progress(case, seed)
-        out[case] = {k: np.array([r[i] for r in rows])
-                     for i, k in enumerate(("estimate", "std", "classical_std", "converged"))}
+        out[case] = {
+            k: np.array([r[i] for r in rows])
+            for i, k in enumerate(("estimate", "std", "classical_std", "converged"))
+        }
     return out
 
 
@@ -154,10 +157,12 @@ def summarise(fits: dict) -> dict:
             "runs": int(err.shape[0]),
             "converged": int(np.sum(f["converged"])),
             "per_parameter": {
-                label: {"max_error": float(err[:, j].max()),
-                        "median_error": float(np.median(err[:, j])),
-                        "coverage": float(cover[:, j].mean()),
-                        "coverage_classical": float(cover_classical[:, j].mean())}
+                label: {
+                    "max_error": float(err[:, j].max()),
+                    "median_error": float(np.median(err[:, j])),
+                    "coverage": float(cover[:, j].mean()),
+                    "coverage_classical": float(cover_classical[:, j].mean()),
+                }
                 for j, label in enumerate(LABELS)
             },
             "max_error": float(err.max()),
@@ -180,8 +185,13 @@ def _plot(fits: dict):
     for ax, (case, f) in zip(axes[0], fits.items()):
         z = (f["estimate"] - truth) / f["std"]
         for j in range(z.shape[1]):
-            ax.plot(np.full(z.shape[0], j) + np.linspace(-0.25, 0.25, z.shape[0]), z[:, j],
-                    ".", ms=4, color="C0" if j < 4 else "C1")
+            ax.plot(
+                np.full(z.shape[0], j) + np.linspace(-0.25, 0.25, z.shape[0]),
+                z[:, j],
+                ".",
+                ms=4,
+                color="C0" if j < 4 else "C1",
+            )
         ax.axhspan(-1.96, 1.96, color="0.9", zorder=0)
         ax.set_xticks(range(len(LABELS)), LABELS, rotation=45, fontsize=8)
         ax.set_ylabel("(estimate − truth) / std")
@@ -223,18 +233,29 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
                "speed_m_s": SPEED, "road_class": ROAD_CLASS, "noise": NOISE,
                "gain_error": GAIN_ERROR, "low_pass_hz": LOW_PASS_HZ, "seconds": seconds,
                "summary": summary, "targets": targets}  # fmt: skip
-    lines = [f"# Identification coverage ({'quick' if quick else 'full'}: {n_runs} runs of "
-             f"{duration:g} s at {rate:g} Hz per case, {seconds:.0f} s)", ""]
+    lines = [
+        f"# Identification coverage ({'quick' if quick else 'full'}: {n_runs} runs of "
+        f"{duration:g} s at {rate:g} Hz per case, {seconds:.0f} s)",
+        "",
+    ]
     for case, s in summary.items():
-        lines += [f"## ({case}) {s['converged']}/{s['runs']} converged", "",
-                  "| parameter | max error | median error | coverage (HAC) | coverage "
-                  "(classical) |", "|---|---:|---:|---:|---:|"]
+        lines += [
+            f"## ({case}) {s['converged']}/{s['runs']} converged",
+            "",
+            "| parameter | max error | median error | coverage (HAC) | coverage (classical) |",
+            "|---|---:|---:|---:|---:|",
+        ]
         for label, p in s["per_parameter"].items():
-            lines.append(f"| {label} | {100 * p['max_error']:.2f} % | "
-                         f"{100 * p['median_error']:.2f} % | {100 * p['coverage']:.0f} % | "
-                         f"{100 * p['coverage_classical']:.0f} % |")
-        lines += [f"| all | {100 * s['max_error']:.2f} % | {100 * s['median_error']:.2f} % | "
-                  f"{100 * s['coverage']:.1f} % | {100 * s['coverage_classical']:.1f} % |", ""]
+            lines.append(
+                f"| {label} | {100 * p['max_error']:.2f} % | "
+                f"{100 * p['median_error']:.2f} % | {100 * p['coverage']:.0f} % | "
+                f"{100 * p['coverage_classical']:.0f} % |"
+            )
+        lines += [
+            f"| all | {100 * s['max_error']:.2f} % | {100 * s['median_error']:.2f} % | "
+            f"{100 * s['coverage']:.1f} % | {100 * s['coverage_classical']:.1f} % |",
+            "",
+        ]
     lines += [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in targets.items()] + [""]
     table = "\n".join(lines)
     files = write_outputs(names, (json.dumps(results, indent=1) + "\n", table, _plot(fits)))

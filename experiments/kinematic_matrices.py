@@ -240,8 +240,10 @@ def sweep_swing_axle(n_poses: int, approach: tuple[int, ...] = (2, 3, 4)) -> dic
         loops = SWING_AXLE_LOOPS((axle, state), check=False)
         jac = jax.jacfwd(lambda y: axle.position_outputs(y[0:2], y[2:4], y[4]))(x)
         dets = axle.causality_determinants(state)
-        ratios = {"lower arm": dets["lower arm"] / axle.r4,
-                  "telescopic column": dets["telescopic column"] / axle.r2}
+        ratios = {
+            "lower arm": dets["lower arm"] / axle.r4,
+            "telescopic column": dets["telescopic column"] / axle.r2,
+        }
         return loops.kinematic_matrix, jac, loops.reciprocal_condition, ratios
 
     inputs = np.array([[*SWING_AXLE_POINTS["L"], *SWING_AXLE_POINTS["E"], G_z]
@@ -370,9 +372,7 @@ def sweep_double_wishbone(n_poses: int, approach: tuple[int, ...] = (2, 3, 4),
     def at_pose(x, guess):
         state = dw.solve_position(x[0:2], x[2:4], x[4:6], x[6], guess)
         loops = DOUBLE_WISHBONE_LOOPS((dw, state), check=False)
-        jac = jax.jacfwd(
-            lambda y: dw.position_outputs(y[0:2], y[2:4], y[4:6], y[6], guess)
-        )(x)
+        jac = jax.jacfwd(lambda y: dw.position_outputs(y[0:2], y[2:4], y[4:6], y[6], guess))(x)
         dets = dw.causality_determinants(state)
         ratios = {"lower arm": dets["lower arm"] / dw.r4, "upper arm": dets["upper arm"] / dw.r5,
                   "kingpin": dets["kingpin"] / dw.r8,
@@ -574,8 +574,11 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         results = dict(quick=quick, swing_axle=sweep_swing_axle(n, approach),
                        double_wishbone=sweep_double_wishbone(n, approach))  # fmt: skip
     results["summary"] = {k: summarise(results[k]) for k in ("swing_axle", "double_wishbone")}
-    results["thresholds"] = dict(determinant_ratio=DETERMINANT_THRESHOLD,
-                                 reciprocal_condition=RCOND_THRESHOLD, fd_step=FD_STEP)
+    results["thresholds"] = dict(
+        determinant_ratio=DETERMINANT_THRESHOLD,
+        reciprocal_condition=RCOND_THRESHOLD,
+        fd_step=FD_STEP,
+    )
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"
     table = markdown(results)
     png = figure_png(figure(results))

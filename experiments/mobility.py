@@ -72,12 +72,22 @@ def mobility_table() -> dict:
     joints = []
     for key, seed_name, seed_dofs in TABLE_5:
         f, n_loops = bgjax.mobility(1, [key], spatial=True)
-        joints.append(dict(joint=key, seed_name=seed_name, seed_freedoms=seed_dofs,
-                           library_freedoms=bgjax.JOINT_DOFS[key],
-                           one_body_mobility=f, one_body_loops=n_loops,
-                           agrees=bgjax.JOINT_DOFS[key] == seed_dofs == f and n_loops == 0))
-    return dict(mechanisms=rows, table_5=joints,
-                all_agree=all(r["agrees"] for r in rows) and all(j["agrees"] for j in joints))
+        joints.append(
+            dict(
+                joint=key,
+                seed_name=seed_name,
+                seed_freedoms=seed_dofs,
+                library_freedoms=bgjax.JOINT_DOFS[key],
+                one_body_mobility=f,
+                one_body_loops=n_loops,
+                agrees=bgjax.JOINT_DOFS[key] == seed_dofs == f and n_loops == 0,
+            )
+        )
+    return dict(
+        mechanisms=rows,
+        table_5=joints,
+        all_agree=all(r["agrees"] for r in rows) and all(j["agrees"] for j in joints),
+    )
 
 
 def markdown(results: dict) -> str:

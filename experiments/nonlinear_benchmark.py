@@ -127,11 +127,13 @@ class NumpyNonlinearHalfCar:
         (b1, g1), (b2, g2) = (_beta1_and_gradient(np.zeros(4), s, geometry) for s in (1, -1))
         self.beta1_static = np.array([b1, b2])
         # Heave and roll of the body: −Σ ∂β1_j/∂(z, φ) F0_j − (m g, 0) = 0.
-        self.f0 = np.linalg.solve(np.array([[g1[0], g2[0]], [g1[1], g2[1]]]),
-                                  np.array([-p["m"] * GRAVITY, 0.0]))
+        self.f0 = np.linalg.solve(
+            np.array([[g1[0], g2[0]], [g1[1], g2[1]]]), np.array([-p["m"] * GRAVITY, 0.0])
+        )
         # Wheels: −∂β1_j/∂z_j F0_j − m_j g + F_t,j = 0.
-        self.tyre0 = np.array([p["m_1"] * GRAVITY + g1[2] * self.f0[0],
-                               p["m_2"] * GRAVITY + g2[3] * self.f0[1]])
+        self.tyre0 = np.array(
+            [p["m_1"] * GRAVITY + g1[2] * self.f0[0], p["m_2"] * GRAVITY + g2[3] * self.f0[1]]
+        )
         self.k = np.array([p["k_1"], p["k_2"]])
         self.b = np.array([p["b_1"], p["b_2"]])
         self.kp = np.array([p["k_p1"], p["k_p2"]])
@@ -159,10 +161,8 @@ class NumpyNonlinearHalfCar:
             "roll_acceleration": acc[:, 1],
             "sprung_acceleration_1": acc[:, 0] + rolling,
             "sprung_acceleration_2": acc[:, 0] - rolling,
-            "suspension_deflection_1": _beta1(xs[:, :4], 1, self.geometry)
-            - self.beta1_static[0],
-            "suspension_deflection_2": _beta1(xs[:, :4], -1, self.geometry)
-            - self.beta1_static[1],
+            "suspension_deflection_1": _beta1(xs[:, :4], 1, self.geometry) - self.beta1_static[0],
+            "suspension_deflection_2": _beta1(xs[:, :4], -1, self.geometry) - self.beta1_static[1],
         }
         return np.stack([columns[c] for c in channels], axis=1)
 
@@ -278,8 +278,11 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
     reference = piecewise_reference(car, ts, elevation, rate)
     rows = []
     for rtol, atol in ((1e-6, 1e-8),) if quick else ((1e-6, 1e-8), (1e-8, 1e-10)):
-        run = eqx.filter_jit(lambda model, road, rtol=rtol, atol=atol: bgjax.simulate(
-            model, road, rtol=rtol, atol=atol, throw=False).states)
+        run = eqx.filter_jit(
+            lambda model, road, rtol=rtol, atol=atol: (
+                bgjax.simulate(model, road, rtol=rtol, atol=atol, throw=False).states
+            )
+        )
         t = time.perf_counter()
         states = jax.block_until_ready(run(truth, road))
         first = time.perf_counter() - t
@@ -289,8 +292,9 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
         if not quick:
             n_batch = 64
             k = PARAMETERS["k_1"] * np.linspace(0.8, 1.2, n_batch)
-            batched = eqx.filter_jit(jax.vmap(
-                lambda kk: run(eqx.tree_at(lambda m: m.k_1, truth, kk), road)))
+            batched = eqx.filter_jit(
+                jax.vmap(lambda kk: run(eqx.tree_at(lambda m: m.k_1, truth, kk), road))
+            )
             t = time.perf_counter()
             jax.block_until_ready(batched(jnp.asarray(k)))
             batch_first = time.perf_counter() - t
@@ -318,7 +322,6 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
             speedup_batched=None if batch_s is None else scipy_s / batch_s,
         ))  # fmt: skip
     return dict(samples=int(ts.shape[0]), duration_s=float(ts[-1] - ts[0]), runs=rows)
-
 
 
 def _measured_run(truth, road, quick: bool = False):
@@ -626,5 +629,12 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main, NAME, __doc__, quick_help="a 0.6 s record, one tolerance, no batch; "
-                     "scipy's fit of two parameters only, no bgjax.fit"))
+    sys.exit(
+        run_cli(
+            main,
+            NAME,
+            __doc__,
+            quick_help="a 0.6 s record, one tolerance, no batch; "
+            "scipy's fit of two parameters only, no bgjax.fit",
+        )
+    )

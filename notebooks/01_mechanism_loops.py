@@ -106,8 +106,10 @@ def draw_swing_axle(ax, state, colour, label):
     # the tyre seen from the front: 0.56 m diameter, 0.19 m wide, centred 0.1 m outboard of G
     up, out = unit(state.beta5 + np.pi / 2), unit(state.beta5)
     centre = g + 0.10 * out
-    corners = [centre + a * 0.28 * up + b * 0.095 * out for a, b in
-               [(1, 1), (-1, 1), (-1, -1), (1, -1), (1, 1)]]
+    corners = [
+        centre + a * 0.28 * up + b * 0.095 * out
+        for a, b in [(1, 1), (-1, 1), (-1, -1), (1, -1), (1, 1)]
+    ]
     ax.fill(*np.stack(corners).T, color=colour, alpha=0.12)
     ax.plot(*np.stack(corners).T, color=colour, lw=1.2)
     ax.plot(*np.stack([e, l_top, d, g]).T, "o", color=colour, ms=5)
@@ -120,9 +122,14 @@ for G_z, colour, label in [(-0.10, "tab:blue", "rebound, G_z = -100 mm"),
     draw_swing_axle(ax, solve_swing_axle(L, E, G_z), colour, label)
 for name, point, offset in [("E (pivot)", E, (-10, 8)), ("L (damper top)", L, (6, 2))]:
     ax.annotate(name, np.asarray(point), textcoords="offset points", xytext=offset)
-ax.set(xlabel="y, lateral outboard [m]", ylabel="z, up [m]", aspect="equal",
-       xlim=(-0.1, 0.8), ylim=(-0.45, 0.55),
-       title="Swing axle through its travel (arm solid, damper dashed)")
+ax.set(
+    xlabel="y, lateral outboard [m]",
+    ylabel="z, up [m]",
+    aspect="equal",
+    xlim=(-0.1, 0.8),
+    ylim=(-0.45, 0.55),
+    title="Swing axle through its travel (arm solid, damper dashed)",
+)
 ax.legend(loc="lower left", fontsize=8)
 ax.grid(alpha=0.3)
 plt.show()
@@ -139,27 +146,31 @@ plt.show()
 # `Ψ = (I − Y_D)⁻¹ Y_I = [Ψ_Int ; A_m]`, whether it is a chain, as here, or a true algebraic
 # loop, as in the double wishbone, whose 4-bar closes on itself.
 
+
 # %%
 def lower_arm(pose):  # (v_Ey, v_Ez, v_Gz) -> (v_Gy, w_h)
     axle, state = pose
     offset = axle.r4 * jnp.stack([jnp.cos(state.beta5), jnp.sin(state.beta5)])
-    constraint = bgjax.rigid_body_constraint(offset, ("v_Gy", "w_h"), points=("E", "G"),
-                                             planar=True, angular_velocity="w_h")
+    constraint = bgjax.rigid_body_constraint(
+        offset, ("v_Gy", "w_h"), points=("E", "G"), planar=True, angular_velocity="w_h"
+    )
     return constraint.kinematic_matrix()
 
 
 def damper_mount(pose):  # (v_Ey, v_Ez, w_h) -> (v_Dy, v_Dz)
     axle, state = pose
     offset = axle.r1 * jnp.stack([jnp.cos(state.beta5), jnp.sin(state.beta5)])
-    constraint = bgjax.rigid_body_constraint(offset, ("v_Dy", "v_Dz"), points=("E", "D"),
-                                             planar=True, angular_velocity="w_h")
+    constraint = bgjax.rigid_body_constraint(
+        offset, ("v_Dy", "v_Dz"), points=("E", "D"), planar=True, angular_velocity="w_h"
+    )
     return constraint.kinematic_matrix()
 
 
 def column(pose):  # (v_Ly, v_Lz, v_Dy, v_Dz) -> (beta1_dot, w_s)
     axle, state = pose
-    constraint = bgjax.telescopic_constraint(state.beta1 + axle.r2, state.beta6,
-                                             points=("L", "D"), angular_velocity="w_s")
+    constraint = bgjax.telescopic_constraint(
+        state.beta1 + axle.r2, state.beta6, points=("L", "D"), angular_velocity="w_s"
+    )
     return constraint.kinematic_matrix()
 
 
@@ -191,7 +202,6 @@ powers = [np.abs(np.linalg.matrix_power(np.asarray(solution.y_dependent), k)).ma
 print("max |Y_D^k| for k = 1, 2, 3:", np.array(powers))
 
 
-
 @jax.jit
 def lower_arm_determinant(pose):
     axle, state = pose
@@ -202,8 +212,10 @@ def lower_arm_determinant(pose):
     return arm.determinant()
 
 
-print(f"lower arm: det M0 = {lower_arm_determinant((axle, pose)):.4f} m  (r4 cos beta5 = "
-      f"{float(axle.r4) * np.cos(pose.beta5):.4f} m; zero with the arm vertical)")
+print(
+    f"lower arm: det M0 = {lower_arm_determinant((axle, pose)):.4f} m  (r4 cos beta5 = "
+    f"{float(axle.r4) * np.cos(pose.beta5):.4f} m; zero with the arm vertical)"
+)
 
 # %% [markdown]
 # **Physics check.** `A_m` must be the Jacobian of the position kinematics
@@ -222,10 +234,14 @@ def jacobian_and_library(x, pose):
 
 
 jacobian, library = jacobian_and_library(x, pose)
-print(f"max |A_m (this notebook) - jacfwd|          = "
-      f"{jnp.max(jnp.abs(solution.kinematic_matrix - jacobian)):.2e}")
-print(f"max |A_m (this notebook) - kinematic_matrix| = "
-      f"{jnp.max(jnp.abs(solution.kinematic_matrix - library)):.2e}")
+print(
+    f"max |A_m (this notebook) - jacfwd|          = "
+    f"{jnp.max(jnp.abs(solution.kinematic_matrix - jacobian)):.2e}"
+)
+print(
+    f"max |A_m (this notebook) - kinematic_matrix| = "
+    f"{jnp.max(jnp.abs(solution.kinematic_matrix - library)):.2e}"
+)
 
 fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), gridspec_kw={"width_ratios": [5, 7, 5]})
 panels = [(body_matrices, "Φ_m: body matrices, block diagonal",
@@ -276,18 +292,28 @@ def at_height(dw, height):
     dw_x = jnp.concatenate([J, L, E, height[None]])
     sa_jac = jax.jacfwd(lambda x: axle.position_outputs(x[0:2], x[2:4], x[4]))(sa_x)
     dw_jac = jax.jacfwd(lambda x: dw.position_outputs(x[0:2], x[2:4], x[4:6], x[6]))(dw_x)
-    return (sa_state, axle.kinematic_matrix(sa_state), sa_jac,
-            dw_state, dw.kinematic_matrix(dw_state), dw_jac)
+    return (
+        sa_state,
+        axle.kinematic_matrix(sa_state),
+        sa_jac,
+        dw_state,
+        dw.kinematic_matrix(dw_state),
+        dw_jac,
+    )
 
 
 through_travel = jax.jit(jax.vmap(at_height, in_axes=(None, 0)))
 # jax.device_get: the results as NumPy arrays, for the checks and plots below
 results = jax.device_get(through_travel(dw, travel))
 sa_states, sa_matrices, sa_jac, dw_states, dw_matrices, dw_jac = results
-print(f"swing axle:      max |A_m - jacfwd| over {travel.size} poses = "
-      f"{np.max(np.abs(sa_matrices - sa_jac)):.2e}")
-print(f"double wishbone: max |A_m - jacfwd| over {travel.size} poses = "
-      f"{np.max(np.abs(dw_matrices - dw_jac)):.2e}")
+print(
+    f"swing axle:      max |A_m - jacfwd| over {travel.size} poses = "
+    f"{np.max(np.abs(sa_matrices - sa_jac)):.2e}"
+)
+print(
+    f"double wishbone: max |A_m - jacfwd| over {travel.size} poses = "
+    f"{np.max(np.abs(dw_matrices - dw_jac)):.2e}"
+)
 
 # %%
 mm = 1e3 * np.asarray(travel)
@@ -304,25 +330,33 @@ fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
 ax = axes[0]
 ax.plot(mm, -sa_ratio, color="tab:blue", label="swing axle, −A_m[β̇1, v_Gz]")
 ax.plot(mm, -dw_ratio, color="tab:orange", label="double wishbone, −A_m[β̇1, v_Rz]")
-ax.plot(mm[::4], -sa_ratio_fd[::4], "o", mfc="none", color="tab:blue",
-        label="finite differences of β1")
+ax.plot(
+    mm[::4], -sa_ratio_fd[::4], "o", mfc="none", color="tab:blue", label="finite differences of β1"
+)
 ax.plot(mm[::4], -dw_ratio_fd[::4], "s", mfc="none", color="tab:orange")
-ax.set(xlabel="wheel travel, bump + [mm]", ylabel="damper compression per wheel travel [-]",
-       title="Motion ratio")
+ax.set(
+    xlabel="wheel travel, bump + [mm]",
+    ylabel="damper compression per wheel travel [-]",
+    title="Motion ratio",
+)
 ax.legend(fontsize=7)
 ax = axes[1]
 ax.plot(mm, sa_camber, color="tab:blue", label="swing axle (arm angle β5)")
 ax.plot(mm, dw_camber, color="tab:orange", label="double wishbone (kingpin angle β8)")
-ax.set(xlabel="wheel travel, bump + [mm]", ylabel="wheel inclination change [deg]",
-       title="Camber change from the design pose")
+ax.set(
+    xlabel="wheel travel, bump + [mm]",
+    ylabel="wheel inclination change [deg]",
+    title="Camber change from the design pose",
+)
 ax.legend(fontsize=7)
 ax = axes[2]
-ax.plot(mm, 1e3 * (sa_states.G_y - float(pose.G_y)), color="tab:blue",
-        label="swing axle, G_y")
-ax.plot(mm, 1e3 * (dw_states.R_y - dw_design.R_y), color="tab:orange",
-        label="double wishbone, R_y")
-ax.set(xlabel="wheel travel, bump + [mm]", ylabel="lateral wheel-point shift [mm]",
-       title="Track change (half track)")
+ax.plot(mm, 1e3 * (sa_states.G_y - float(pose.G_y)), color="tab:blue", label="swing axle, G_y")
+ax.plot(mm, 1e3 * (dw_states.R_y - dw_design.R_y), color="tab:orange", label="double wishbone, R_y")
+ax.set(
+    xlabel="wheel travel, bump + [mm]",
+    ylabel="lateral wheel-point shift [mm]",
+    title="Track change (half track)",
+)
 ax.legend(fontsize=7)
 for ax in axes:
     ax.axvline(20, color="0.7", lw=0.8)
@@ -337,12 +371,15 @@ plt.show()
 # (`r7 = 0`) the two agree exactly, at every pose of the travel.
 
 # %%
-dw_on_ball_joint = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.0, r8=0.304,
-                                        rho4=-1.736)
+dw_on_ball_joint = bgjax.DoubleWishbone(
+    r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.0, r8=0.304, rho4=-1.736
+)
 ball_matrices = through_travel(dw_on_ball_joint, travel)[4]  # the same compiled function
 reduced = np.asarray(jax.jit(jax.vmap(bgjax.reduce_to_swing_axle))(ball_matrices))
-print(f"max |reduced double wishbone - swing axle| over {travel.size} poses = "
-      f"{np.max(np.abs(reduced - sa_matrices)):.2e}")
+print(
+    f"max |reduced double wishbone - swing axle| over {travel.size} poses = "
+    f"{np.max(np.abs(reduced - sa_matrices)):.2e}"
+)
 print(f"at the design pose: {np.max(np.abs(reduced[design] - np.asarray(library))):.2e}")
 
 # %% [markdown]
@@ -356,6 +393,8 @@ print(f"at the design pose: {np.max(np.abs(reduced[design] - np.asarray(library)
 structure = bgjax.mechanism_junction_structure(library)
 ports = np.random.default_rng(0).standard_normal((1000, structure.shape[0]))
 power = bgjax.power_residual(structure, ports)
-print(f"junction structure {structure.shape}, skew defect "
-      f"{np.max(np.abs(structure + structure.T)):.1e}")
+print(
+    f"junction structure {structure.shape}, skew defect "
+    f"{np.max(np.abs(structure + structure.T)):.1e}"
+)
 print(f"net power over 1000 random port vectors: max |x^T S x| = {np.max(np.abs(power)):.1e}")

@@ -102,12 +102,16 @@ wk = np.abs(bgjax.weighting_response(frequency, "Wk"))
 fig, ax = plt.subplots(figsize=(8, 4.2))
 ax.loglog(frequency, in_phase, label="all wheels in phase (heave input)")
 ax.loglog(frequency, pitching, label="front and rear in anti-phase (pitch input)")
-ax.loglog(frequency, in_phase * wk, "--", color="tab:blue", alpha=0.7,
-          label="in phase, Wk-weighted")
+ax.loglog(
+    frequency, in_phase * wk, "--", color="tab:blue", alpha=0.7, label="in phase, Wk-weighted"
+)
 for f_n in modes.natural_frequencies:
     ax.axvline(f_n, color="0.8", lw=0.8, zorder=0)
-ax.set(xlabel="frequency [Hz]", ylabel="|heave acceleration / road| [(m/s²)/m]",
-       title="Road-to-body frequency response (grey: natural frequencies)")
+ax.set(
+    xlabel="frequency [Hz]",
+    ylabel="|heave acceleration / road| [(m/s²)/m]",
+    title="Road-to-body frequency response (grey: natural frequencies)",
+)
 ax.grid(which="both", alpha=0.3)
 ax.legend(fontsize=8)
 plt.show()
@@ -122,17 +126,21 @@ plt.show()
 
 # %%
 speed = 20.0  # [m/s]
-road = bgjax.iso8608_profile(jax.random.key(0), length=120.0, spacing=0.1, road_class="C",
-                             tracks=bgjax.IndependentTracks())
+road = bgjax.iso8608_profile(
+    jax.random.key(0), length=120.0, spacing=0.1, road_class="C", tracks=bgjax.IndependentTracks()
+)
 inputs = bgjax.wheel_inputs(road, speed, layout="full_car", wheelbase=float(car.a + car.b))
 ride = eqx.filter_jit(bgjax.simulate)(car, inputs)
 dt = float(inputs.ts[1] - inputs.ts[0])
-print(f"{inputs.ts.size} samples at {1 / dt:.0f} Hz, {float(inputs.ts[-1]):.1f} s; "
-      f"success: {bool(ride.success)}")
+print(
+    f"{inputs.ts.size} samples at {1 / dt:.0f} Hz, {float(inputs.ts[-1]):.1f} s; "
+    f"success: {bool(ride.success)}"
+)
 
 # %% [markdown]
 # ISO 2631-1 rates comfort by frequency-weighted RMS accelerations: `Wk` for vertical,
 # `We` for rotational motion. Its Annex C gives the likely reaction of passengers.
+
 
 # %%
 def comfort_reaction(a_w):
@@ -154,8 +162,10 @@ def ride_ratings(car, ride):
     weighted = {name: bgjax.weighted_rms(ride[name], dt, w) for name, (w, _) in channels.items()}
     unweighted = {name: bgjax.rms(ride[name]) for name in channels}
     static = bgjax.static_tyre_loads(car)
-    tyres = {c: bgjax.dynamic_tyre_load(ride[f"tyre_load_{c}"] + static[i], static[i])
-             for i, c in enumerate(bgjax.CORNERS)}
+    tyres = {
+        c: bgjax.dynamic_tyre_load(ride[f"tyre_load_{c}"] + static[i], static[i])
+        for i, c in enumerate(bgjax.CORNERS)
+    }
     # the Wk-weighted heave signal itself, for the plot below (its RMS is the weighted a_w)
     heave_wk = bgjax.frequency_weighted_acceleration(ride["heave_acceleration"], dt, "Wk")
     return weighted, unweighted, static, tyres, heave_wk
@@ -163,13 +173,17 @@ def ride_ratings(car, ride):
 
 weighted_rms, unweighted_rms, static, tyres, heave_wk = ride_ratings(car, ride)
 for name, (weighting, unit) in channels.items():
-    print(f"{name:<19} {weighting}-weighted RMS {weighted_rms[name]:.3f} {unit}, unweighted "
-          f"{unweighted_rms[name]:.3f} {unit}")
+    print(
+        f"{name:<19} {weighting}-weighted RMS {weighted_rms[name]:.3f} {unit}, unweighted "
+        f"{unweighted_rms[name]:.3f} {unit}"
+    )
 a_w = float(weighted_rms["heave_acceleration"])
 print(f"\nvertical comfort: a_w = {a_w:.2f} m/s², {comfort_reaction(a_w)} (ISO 2631-1 Annex C)")
 for i, corner in enumerate(bgjax.CORNERS):
-    print(f"tyre {corner}: static load {float(static[i]):6.0f} N, dynamic load ratio "
-          f"{float(tyres[corner]):.3f}")
+    print(
+        f"tyre {corner}: static load {float(static[i]):6.0f} N, dynamic load ratio "
+        f"{float(tyres[corner]):.3f}"
+    )
 
 # %%
 ts = np.asarray(ride.ts)
@@ -224,11 +238,19 @@ def build(p):
     return eqx.tree_at(lambda c: c.b_s, car, car.b_s * p["damper_scale"])
 
 
-result = bgjax.sweep(build, {"damper_scale": damper_scale}, roads, speeds, layout="full_car",
-                     wheelbase=float(car.a + car.b),
-                     road_labels=[f"class {c}" for c in classes])
-print(f"sweep shape (parameter sets, roads, speeds) = {result.shape}, "
-      f"all succeeded: {bool(result.success.all())}")
+result = bgjax.sweep(
+    build,
+    {"damper_scale": damper_scale},
+    roads,
+    speeds,
+    layout="full_car",
+    wheelbase=float(car.a + car.b),
+    road_labels=[f"class {c}" for c in classes],
+)
+print(
+    f"sweep shape (parameter sets, roads, speeds) = {result.shape}, "
+    f"all succeeded: {bool(result.success.all())}"
+)
 result.to_xarray()
 
 # %%
@@ -240,22 +262,32 @@ fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
 for j, c in enumerate(classes):
     for i, style in zip(range(3), [":", "-", "--"]):
         label = f"class {c}" if i == 1 else None
-        axes[0].semilogy(kmh, comfort[i, j], style, color=colours[j], label=label, marker="o",
-                         ms=3)
+        axes[0].semilogy(kmh, comfort[i, j], style, color=colours[j], label=label, marker="o", ms=3)
         axes[1].plot(kmh, tyre[i, j], style, color=colours[j], label=label, marker="o", ms=3)
-bands = [(0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortable"),
-         (0.63, 1.0, "fairly uncomfortable"), (1.0, 1.6, "uncomfortable"),
-         (1.6, 2.5, "very uncomfortable")]  # ISO 2631-1 Annex C, simplified to disjoint bands
+bands = [
+    (0.0, 0.315, "not uncomfortable"),
+    (0.315, 0.63, "a little uncomfortable"),
+    (0.63, 1.0, "fairly uncomfortable"),
+    (1.0, 1.6, "uncomfortable"),
+    (1.6, 2.5, "very uncomfortable"),
+]  # ISO 2631-1 Annex C, simplified to disjoint bands
 for i, (low, high, words) in enumerate(bands):
     axes[0].axhspan(max(low, 0.05), high, color=plt.cm.Greys(0.04 + 0.07 * i), zorder=0)
-    axes[0].text(kmh[-1] + 2, np.sqrt(max(low, 0.08) * high), words, fontsize=7, va="center",
-                 color="0.3")
+    axes[0].text(
+        kmh[-1] + 2, np.sqrt(max(low, 0.08) * high), words, fontsize=7, va="center", color="0.3"
+    )
 axes[0].set_xlim(kmh[0] - 3, kmh[-1] + 40)
 axes[0].set_ylim(0.08, 2.5)
-axes[0].set(xlabel="speed [km/h]", ylabel="Wk-weighted RMS heave acceleration [m/s²]",
-            title="Comfort (ISO 2631-1)")
-axes[1].set(xlabel="speed [km/h]", ylabel="dynamic tyre load / static load [-]",
-            title="Road holding (mean of the four tyres)")
+axes[0].set(
+    xlabel="speed [km/h]",
+    ylabel="Wk-weighted RMS heave acceleration [m/s²]",
+    title="Comfort (ISO 2631-1)",
+)
+axes[1].set(
+    xlabel="speed [km/h]",
+    ylabel="dynamic tyre load / static load [-]",
+    title="Road holding (mean of the four tyres)",
+)
 for ax in axes:
     ax.grid(which="both", alpha=0.3)
 axes[1].plot([], [], ":", color="k", label="dampers 60 %")

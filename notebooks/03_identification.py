@@ -64,8 +64,10 @@ noise = noise_rms * np.random.default_rng(2).standard_normal(clean.outputs.shape
 measured = bgjax.RideRun(inputs, clean.outputs + noise, channels, units, name="synthetic run")
 signal_rms = np.sqrt(np.mean(np.asarray(clean.outputs) ** 2, axis=0))
 for name, unit, s, n in zip(channels, units, signal_rms, noise_rms):
-    print(f"{name:<22} signal RMS {s:.4g} {unit}, noise RMS {n:.3g} {unit} "
-          f"(SNR {20 * np.log10(s / n):.0f} dB)")
+    print(
+        f"{name:<22} signal RMS {s:.4g} {unit}, noise RMS {n:.3g} {unit} "
+        f"(SNR {20 * np.log10(s / n):.0f} dB)"
+    )
 
 # %% [markdown]
 # ## Through a ride-data file
@@ -93,23 +95,32 @@ print(f"\nloaded {run.name!r}: {run.measured.shape[0]} samples, channels {run.ch
 # %%
 start = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth, (1.4 * truth.k_s, 0.55 * truth.b_s))
 steps = []
-fitted = bgjax.fit(start, run, free=["k_s", "b_s"],
-                   progress=lambda step, loss: steps.append((step, loss)))
-print(f"{fitted.reason} after {fitted.n_steps} iterations; loss {fitted.history[0]:.3g} -> "
-      f"{fitted.loss:.3g}")
+fitted = bgjax.fit(
+    start, run, free=["k_s", "b_s"], progress=lambda step, loss: steps.append((step, loss))
+)
+print(
+    f"{fitted.reason} after {fitted.n_steps} iterations; loss {fitted.history[0]:.3g} -> "
+    f"{fitted.loss:.3g}"
+)
 
 true_values = {"k_s": float(truth.k_s), "b_s": float(truth.b_s)}
-print(f"\n{'':5} {'truth':>9} {'start':>9} {'estimate':>9} {'95 % interval':>21} "
-      f"{'error':>7}  truth inside")
+print(
+    f"\n{'':5} {'truth':>9} {'start':>9} {'estimate':>9} {'95 % interval':>21} "
+    f"{'error':>7}  truth inside"
+)
 for row, std in zip(fitted.table(), fitted.std):
     name = row["parameter"]
     t = true_values[name]
     inside = row["lower"] <= t <= row["upper"]
-    print(f"{name:5} {t:9.1f} {row['start']:9.1f} {row['estimate']:9.1f} "
-          f"[{row['lower']:8.1f}, {row['upper']:8.1f}] {100 * (row['estimate'] - t) / t:+6.2f}%"
-          f"  {'yes' if inside else 'no'}")
-print(f"\ncorrelation of the estimates: {fitted.correlation[0, 1]:+.2f}; "
-      f"unidentifiable combinations: {fitted.unidentifiable or 'none'}")
+    print(
+        f"{name:5} {t:9.1f} {row['start']:9.1f} {row['estimate']:9.1f} "
+        f"[{row['lower']:8.1f}, {row['upper']:8.1f}] {100 * (row['estimate'] - t) / t:+6.2f}%"
+        f"  {'yes' if inside else 'no'}"
+    )
+print(
+    f"\ncorrelation of the estimates: {fitted.correlation[0, 1]:+.2f}; "
+    f"unidentifiable combinations: {fitted.unidentifiable or 'none'}"
+)
 
 # %% [markdown]
 # ## Measured against simulated
@@ -124,19 +135,31 @@ after = np.asarray(simulate(fitted.model, run.road, outputs=channels).outputs)
 measured_outputs = np.asarray(run.measured)  # columns in the order of `channels`
 ts = np.asarray(run.ts)
 window = (ts >= 2.0) & (ts <= 4.0)
-scale = {"sprung_acceleration": (1.0, "body acceleration [m/s²]"),
-         "suspension_deflection": (1e3, "suspension compression [mm]")}
+scale = {
+    "sprung_acceleration": (1.0, "body acceleration [m/s²]"),
+    "suspension_deflection": (1e3, "suspension compression [mm]"),
+}
 
 fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
 for i, (ax, name) in enumerate(zip(axes, channels)):
     factor, label = scale[name]
     residual = after[:, i] - measured_outputs[:, i]
-    ax.plot(ts[window], factor * measured_outputs[window, i], ".", ms=3, color="0.4",
-            label="measured (with noise)")
-    ax.plot(ts[window], factor * before[window, i], color="tab:orange", lw=1,
-            label="start model")
-    ax.plot(ts[window], factor * after[window, i], color="tab:blue", lw=1.5,
-            label=f"fitted model (residual RMS {factor * np.sqrt(np.mean(residual**2)):.3g})")
+    ax.plot(
+        ts[window],
+        factor * measured_outputs[window, i],
+        ".",
+        ms=3,
+        color="0.4",
+        label="measured (with noise)",
+    )
+    ax.plot(ts[window], factor * before[window, i], color="tab:orange", lw=1, label="start model")
+    ax.plot(
+        ts[window],
+        factor * after[window, i],
+        color="tab:blue",
+        lw=1.5,
+        label=f"fitted model (residual RMS {factor * np.sqrt(np.mean(residual**2)):.3g})",
+    )
     ax.set(ylabel=label)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
@@ -182,23 +205,37 @@ def ellipse(centre, covariance, level=5.991):  # chi-square, 2 dof, 95 %
 fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.6))
 history = np.array(fitted.history)
 ax0.semilogy(np.arange(history.size), history, "o-")
-ax0.axhline(0.5 * np.sum((noise * scales) ** 2), color="0.5", ls="--",
-            label="noise floor: the loss of the true parameters")
-ax0.set(xlabel="Levenberg–Marquardt iteration", ylabel="loss ½‖r‖²",
-        title="Convergence")
+ax0.axhline(
+    0.5 * np.sum((noise * scales) ** 2),
+    color="0.5",
+    ls="--",
+    label="noise floor: the loss of the true parameters",
+)
+ax0.set(xlabel="Levenberg–Marquardt iteration", ylabel="loss ½‖r‖²", title="Convergence")
 ax0.grid(which="both", alpha=0.3)
 ax0.legend(fontsize=8)
 
 contours = ax1.contourf(K / 1e3, B, np.log10(landscape), levels=20, cmap="viridis_r")
 fig.colorbar(contours, ax=ax1, label="log₁₀ loss")
 estimate, cov = np.asarray(fitted.estimate), np.asarray(fitted.covariance)
-ax1.plot(float(start.k_s) / 1e3, float(start.b_s), "s", color="tab:orange", mec="white",
-         ms=10, label="start")
-ax1.plot(true_values["k_s"] / 1e3, true_values["b_s"], "*", color="white", mec="k", ms=14,
-         label="truth")
+ax1.plot(
+    float(start.k_s) / 1e3,
+    float(start.b_s),
+    "s",
+    color="tab:orange",
+    mec="white",
+    ms=10,
+    label="start",
+)
+ax1.plot(
+    true_values["k_s"] / 1e3, true_values["b_s"], "*", color="white", mec="k", ms=14, label="truth"
+)
 ax1.plot(estimate[0] / 1e3, estimate[1], "+", color="tab:red", ms=12, mew=2, label="estimate")
-ax1.set(xlabel="spring stiffness k_s [kN/m]", ylabel="damping b_s [N s/m]",
-        title="Loss landscape of the run")
+ax1.set(
+    xlabel="spring stiffness k_s [kN/m]",
+    ylabel="damping b_s [N s/m]",
+    title="Loss landscape of the run",
+)
 ax1.legend(fontsize=8, loc="upper left")
 inset = ax1.inset_axes([0.62, 0.06, 0.35, 0.35])
 ring = ellipse(estimate, cov)

@@ -27,8 +27,12 @@ def test_fit_without_data_fits_the_shipped_sample(tmp_path, capsys):
     for p in record["parameters"]:
         assert abs(p["estimate"] / p["truth"] - 1) < 0.02, p
         assert p["lower95"] < p["estimate"] < p["upper95"]
-    for name in ("table.txt", "convergence.png", "half_car_class_c_channels.png",
-                 "half_car_class_c_residual_spectrum.png"):
+    for name in (
+        "table.txt",
+        "convergence.png",
+        "half_car_class_c_channels.png",
+        "half_car_class_c_residual_spectrum.png",
+    ):
         assert (out / name).stat().st_size > 0
     # An existing report is never replaced without --force.
     before = (out / "result.json").read_bytes()
@@ -38,8 +42,21 @@ def test_fit_without_data_fits_the_shipped_sample(tmp_path, capsys):
 
 def test_design_command_writes_its_report(tmp_path):
     out = tmp_path / "design"
-    rc = main(["design", "--road-length", "20", "--speeds", "10,20", "--road-classes", "C",
-               "--steps", "5", "--out", str(out)])
+    rc = main(
+        [
+            "design",
+            "--road-length",
+            "20",
+            "--speeds",
+            "10,20",
+            "--road-classes",
+            "C",
+            "--steps",
+            "5",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc in (0, 1)  # 1: limits not yet met after five steps, which the table says
     assert (out / "design.json").stat().st_size > 0 and (out / "table.txt").exists()
     assert main(["design", "--out", str(out)]) == 2  # never replaced without --force
@@ -57,10 +74,15 @@ def _quarter_csv(folder, stem="run", ts=None, units=None, cell=None, sidecar=Tru
     `cell=(line, column, text)` replaces one cell (line 1 is the header)."""
     ts = 0.01 * np.arange(1200) if ts is None else ts
     rng = np.random.default_rng(0)
-    table = np.column_stack([ts, 0.01 * rng.normal(size=ts.size), rng.normal(size=ts.size),
-                             1e3 * rng.normal(size=ts.size)])
-    lines = [",".join(QUARTER_HEADER)] + [",".join(repr(float(x)) for x in row)
-                                          for row in table]
+    table = np.column_stack(
+        [
+            ts,
+            0.01 * rng.normal(size=ts.size),
+            rng.normal(size=ts.size),
+            1e3 * rng.normal(size=ts.size),
+        ]
+    )
+    lines = [",".join(QUARTER_HEADER)] + [",".join(repr(float(x)) for x in row) for row in table]
     if cell is not None:
         line, column, text = cell
         cells = lines[line - 1].split(",")
@@ -69,8 +91,11 @@ def _quarter_csv(folder, stem="run", ts=None, units=None, cell=None, sidecar=Tru
     path = folder / f"{stem}.csv"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     if sidecar:
-        meta = {"layout": "quarter_car", "road_input": "wheels",
-                "units": {**QUARTER_UNITS, **(units or {})}}
+        meta = {
+            "layout": "quarter_car",
+            "road_input": "wheels",
+            "units": {**QUARTER_UNITS, **(units or {})},
+        }
         (folder / f"{stem}.json").write_text(json.dumps(meta), encoding="utf-8")
     return path
 
@@ -125,12 +150,14 @@ def test_a_path_that_does_not_exist_says_so(tmp_path, capsys):
 
 def test_a_free_parameter_the_model_lacks_lists_those_it_has(tmp_path, capsys):
     path = _quarter_csv(tmp_path)
-    line = _user_error(capsys, tmp_path,
-                       ["fit", str(path), "--model", "quarter-car", "--free", "k_s,k_x"])
+    line = _user_error(
+        capsys, tmp_path, ["fit", str(path), "--model", "quarter-car", "--free", "k_s,k_x"]
+    )
     assert "--free: 'k_x' is not a parameter of the quarter-car model" in line
     assert "m_s, m_u, k_s, b_s, k_t, b_t" in line
-    line = _user_error(capsys, tmp_path, ["fit", str(path), "--model", "quarter-car",
-                                          "--free", "k_s=1:x"])
+    line = _user_error(
+        capsys, tmp_path, ["fit", str(path), "--model", "quarter-car", "--free", "k_s=1:x"]
+    )
     assert "bounds of 'k_s' must read lo:hi" in line
     line = _user_error(capsys, tmp_path, ["design", "--free", "k_1"])
     assert "'k_1' is not a parameter of the quarter-car model" in line

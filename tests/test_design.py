@@ -27,8 +27,10 @@ WS_LIMIT = 0.012  # m: tighter than the comfort optimum allows, looser than the 
 
 @pytest.fixture(scope="module")
 def roads():
-    return [bgjax.iso8608_profile(jax.random.key(s), length=20.0, spacing=0.05, road_class="C")
-            for s in range(2)]
+    return [
+        bgjax.iso8608_profile(jax.random.key(s), length=20.0, spacing=0.05, road_class="C")
+        for s in range(2)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -39,8 +41,15 @@ def car():
 @pytest.fixture(scope="module")
 def constrained(car, roads):
     calls = []
-    result = design(car, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": WS_LIMIT},
-                    steps=150, progress=lambda i, values: calls.append((i, values)))
+    result = design(
+        car,
+        roads,
+        SPEEDS,
+        free=["b_s"],
+        limits={"working_space_rms": WS_LIMIT},
+        steps=150,
+        progress=lambda i, values: calls.append((i, values)),
+    )
     return result, calls
 
 
@@ -53,13 +62,23 @@ def _reference_metrics(cars, roads):
     @jax.jit
     @jax.vmap
     def outputs(c):
-        return jax.vmap(lambda u: bgjax.simulate(
-            c, u, outputs=("sprung_acceleration", "suspension_deflection")).outputs)(inputs)
+        return jax.vmap(
+            lambda u: (
+                bgjax.simulate(
+                    c, u, outputs=("sprung_acceleration", "suspension_deflection")
+                ).outputs
+            )
+        )(inputs)
 
     y = np.asarray(outputs(cars))  # (n_cars, n_runs, n_times, 2)
     working_space = np.max(np.sqrt(np.mean(y[..., 1] ** 2, axis=2)), axis=1)
-    comfort = np.mean([np.asarray(bgjax.weighted_rms(y[:, j, :, 0], float(u.ts[1] - u.ts[0])))
-                       for j, u in enumerate(runs)], axis=0)
+    comfort = np.mean(
+        [
+            np.asarray(bgjax.weighted_rms(y[:, j, :, 0], float(u.ts[1] - u.ts[0])))
+            for j, u in enumerate(runs)
+        ],
+        axis=0,
+    )
     return working_space, comfort
 
 
@@ -69,8 +88,7 @@ def test_objective_gradient_matches_central_differences(car, roads):
 
     @jax.jit
     def value_and_grad(p):
-        return jax.value_and_grad(
-            lambda q: problem.objective(space.to_theta(q), 1.0, 0.5)[0])(p)
+        return jax.value_and_grad(lambda q: problem.objective(space.to_theta(q), 1.0, 0.5)[0])(p)
 
     p0 = jnp.asarray(space.initial_physical())
     value, grad = value_and_grad(p0)
@@ -99,8 +117,9 @@ def test_active_limit_matches_grid_search(constrained, car, roads):
     # best comfort.
     grid = np.linspace(1000.0, 1500.0, 51)
     values = np.append(grid, result.parameters[0])  # the design's optimum rides along
-    cars = eqx.tree_at(lambda q: q.b_s, jax.vmap(lambda _: car)(jnp.asarray(values)),
-                       jnp.asarray(values))
+    cars = eqx.tree_at(
+        lambda q: q.b_s, jax.vmap(lambda _: car)(jnp.asarray(values)), jnp.asarray(values)
+    )
     working_space, comfort = _reference_metrics(cars, roads)
     feasible = working_space[:-1] <= WS_LIMIT
     assert feasible.any() and not feasible.all()  # the limit cuts the grid
@@ -115,16 +134,18 @@ def test_a_second_design_of_the_same_structure_reuses_the_compiled_step(constrai
                                                                          roads):  # fmt: skip
     result, _ = constrained
     # The same problem again: no new compilation, the same answer.
-    again = design(car, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": WS_LIMIT},
-                   steps=150)
+    again = design(
+        car, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": WS_LIMIT}, steps=150
+    )
     assert again.n_traces == 0
     np.testing.assert_array_equal(again.parameters, result.parameters)
     # Another limit value and another start are leaves of the compiled step, not constants
     # baked into it: the looser limit is met and active at its own value.
     looser = 1.08 * WS_LIMIT
     start = eqx.tree_at(lambda q: q.b_s, car, 0.9 * car.b_s)
-    other = design(start, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": looser},
-                   steps=150)
+    other = design(
+        start, roads, SPEEDS, free=["b_s"], limits={"working_space_rms": looser}, steps=150
+    )
     assert other.n_traces == 0
     assert other.start[0] == pytest.approx(0.9 * float(car.b_s))
     c = other.constraints["working_space_rms"]
@@ -171,29 +192,40 @@ def test_assembly_guard_stops_at_the_boundary():
     # Comfort alone wants the spring axis flat (zero wheel rate): the unconstrained optimum lies
     # outside |sin(alpha)| >= tolerance. A large tolerance keeps the run short.
     half = bgjax.example_half_car()
-    roads = [bgjax.iso8608_profile(jax.random.key(3), length=10.0, spacing=0.05, road_class="C",
-                                   tracks=bgjax.IndependentTracks())]
+    roads = [
+        bgjax.iso8608_profile(
+            jax.random.key(3),
+            length=10.0,
+            spacing=0.05,
+            road_class="C",
+            tracks=bgjax.IndependentTracks(),
+        )
+    ]
     guard = AssemblyGuard(tolerance=0.5)
-    result = design(half, roads, [15.0], free=["alpha"], steps=40, assembly=guard,
-                    optimiser=optax.adam(0.1))
+    result = design(
+        half, roads, [15.0], free=["alpha"], steps=40, assembly=guard, optimiser=optax.adam(0.1)
+    )
     alpha = float(result.vehicle.alpha)
     assert np.all(result.history["lowest_margin"] > 0)
     assert 0.5 < abs(np.sin(alpha)) < 0.5 + guard.barrier_width + 0.02
     assert result.margins["spring axis (|sin alpha|)"] > 0
     assert np.any(result.history["step_scale"] < 1) or np.any(
-        result.history["lowest_margin"] < guard.barrier_width)
+        result.history["lowest_margin"] < guard.barrier_width
+    )
     # Beyond the boundary comfort would still improve: the guard, not the objective, stopped it.
     inputs = bgjax.wheel_inputs(roads[0], 15.0, layout="roll_half_car")
 
     @jax.jit
     @jax.vmap
     def heave(a):
-        return bgjax.simulate(eqx.tree_at(lambda h: h.alpha, half, a), inputs,
-                              outputs=("heave_acceleration",)).outputs[:, 0]
+        return bgjax.simulate(
+            eqx.tree_at(lambda h: h.alpha, half, a), inputs, outputs=("heave_acceleration",)
+        ).outputs[:, 0]
 
     y = np.asarray(heave(jnp.array([alpha, 0.6 * alpha])))
-    at_design, beyond = (float(bgjax.weighted_rms(v, float(inputs.ts[1] - inputs.ts[0])))
-                         for v in y)
+    at_design, beyond = (
+        float(bgjax.weighted_rms(v, float(inputs.ts[1] - inputs.ts[0]))) for v in y
+    )
     np.testing.assert_allclose(at_design, result.comfort, rtol=1e-8)
     assert beyond < at_design
 
@@ -208,20 +240,33 @@ def test_assembly_margins_without_raising():
     J, L_dw, E_dw = np.array([0.05, 0.3]), np.array([0.25, 0.45]), np.zeros(2)
     closes = bgjax.DoubleWishboneSuspension(dw, J=J, L=L_dw, E=E_dw, R_z=0.02)
     open_ = eqx.tree_at(lambda s: s.geometry.r5, closes, jnp.asarray(0.05))  # cannot reach B
-    car = bgjax.FullCar(m_s=1200, I_xx=420, I_yy=1800, m_u=40, k_s=3e4, b_s=2200, k_t=2e5,
-                        b_t=60, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
-                        suspensions=[reach, no_reach, closes, open_])
+    car = bgjax.FullCar(
+        m_s=1200,
+        I_xx=420,
+        I_yy=1800,
+        m_u=40,
+        k_s=3e4,
+        b_s=2200,
+        k_t=2e5,
+        b_t=60,
+        a=1.1,
+        b=1.5,
+        t_f=1.5,
+        t_r=1.48,
+        suspensions=[reach, no_reach, closes, open_],
+    )
     m = {k: float(v) for k, v in eqx.filter_jit(assembly_margins)(car).items()}
     s_in, s_out = (-0.3 - E[1]) / 0.4, (-0.55 - E[1]) / 0.4
-    np.testing.assert_allclose(m["FL lower arm reach (cos beta5)"], np.sqrt(1 - s_in**2) - 0.05,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        m["FL lower arm reach (cos beta5)"], np.sqrt(1 - s_in**2) - 0.05, rtol=1e-12
+    )
     beta5 = np.arcsin(s_in)
     d = E + 0.25 * np.array([np.cos(beta5), np.sin(beta5)]) - L
-    np.testing.assert_allclose(m["FL damper column length / r4"], np.hypot(*d) / 0.4 - 0.05,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        m["FL damper column length / r4"], np.hypot(*d) / 0.4 - 0.05, rtol=1e-12
+    )
     # Out of reach: reported (as 1 - s², negative), not raised.
-    np.testing.assert_allclose(m["FR lower arm reach (cos beta5)"], 1 - s_out**2 - 0.05,
-                               rtol=1e-12)
+    np.testing.assert_allclose(m["FR lower arm reach (cos beta5)"], 1 - s_out**2 - 0.05, rtol=1e-12)
     assert m["FR lower arm reach (cos beta5)"] < 0
     with pytest.raises(Exception, match="out of the arm's reach"):
         axle.solve_position(L, E, -0.55)
@@ -231,8 +276,7 @@ def test_assembly_margins_without_raising():
     g = E_dw + 0.4 * np.array([np.cos(state.beta5), np.sin(state.beta5)])
     b = g + 0.304 * np.array([np.cos(state.beta8), np.sin(state.beta8)])
     np.testing.assert_allclose(np.hypot(*(b - J)), 0.3, rtol=1e-9)  # the 4-bar closed
-    np.testing.assert_allclose(m["RL upper arm (cos beta7)"], (b - J)[0] / 0.3 - 0.05,
-                               rtol=1e-8)
+    np.testing.assert_allclose(m["RL upper arm (cos beta7)"], (b - J)[0] / 0.3 - 0.05, rtol=1e-8)
     assert m["RR 4-bar closes"] == -1.0
     assert all(v == -1.0 for k, v in m.items() if k.startswith("RR "))
     assert m["k_s must be positive (k_s)"] == 1.0
@@ -263,8 +307,14 @@ def test_bad_inputs_give_clear_errors(car, roads):
     with pytest.raises(ValueError, match="non-empty list of bgjax.RoadProfile"):
         design(car, [], SPEEDS, **kw)
     with pytest.raises(ValueError, match="start design is not assemblable"):
-        design(bgjax.example_half_car(), roads, SPEEDS, free=["alpha"], steps=2,
-               assembly=AssemblyGuard(tolerance=0.99))
+        design(
+            bgjax.example_half_car(),
+            roads,
+            SPEEDS,
+            free=["alpha"],
+            steps=2,
+            assembly=AssemblyGuard(tolerance=0.99),
+        )
     with pytest.raises(ValueError, match="barrier_width must be positive"):
         AssemblyGuard(barrier_width=0.0)
 

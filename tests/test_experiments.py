@@ -108,7 +108,8 @@ def test_paired_speedup_times_both_sides_alike(monkeypatch):
     out = paired_speedup(fast, slow, pairs=5, inner=5, warmup=1)
     slow_block, fast_block = "ss", "f" * 6
     assert "".join(calls) == (slow_block + fast_block + fast_block + slow_block) * 2 + (
-        slow_block + fast_block)
+        slow_block + fast_block
+    )
     # Ratios 100, 1.2 / 0.02 = 60, 80, 500, 100: the warm-up calls count nowhere.
     assert out["pairs"] == 5 and out["inner"] == 5 and out["warmup"] == 1
     assert out["speedup"] == pytest.approx(100.0)
@@ -130,8 +131,10 @@ METHODS = ("bgjax_single", "bgjax_batched", "scipy_lsim", "control_forced_respon
 def test_benchmark_results(run_script):
     out, returned = run_script("benchmark")
     data = json.loads((out / "benchmark.json").read_text())
-    keys = ("config device problem reference methods single_vs_lsim_paired gradient targets "
-            "nonlinear_half_car gpu quick")
+    keys = (
+        "config device problem reference methods single_vs_lsim_paired gradient targets "
+        "nonlinear_half_car gpu quick"
+    )
     assert set(keys.split()) <= set(data)
     assert data["quick"] is True
     assert data["device"]["cpu_count"] >= 1 and data["device"]["jax_devices"]
@@ -173,7 +176,9 @@ def test_benchmark_results(run_script):
     assert data["nonlinear_half_car"]["status"] == "skipped"
     # Everything else is measured in a quick run too.
     assert [k for k, v in statuses.items() if v == "SKIP"] == [
-        "gradient_forward_ratio", "nonlinear_half_car_speedup_vs_solve_ivp"]
+        "gradient_forward_ratio",
+        "nonlinear_half_car_speedup_vs_solve_ivp",
+    ]
     upper_bounds = {"batched_ms_per_profile", "bgjax_relative_error", "gradient_forward_ratio",
                     "single_first_call_s"}  # fmt: skip
     for t in data["targets"]:
@@ -214,10 +219,13 @@ def test_nonlinear_benchmark_results(run_script):
     assert ident["scipy"]["success"] and ident["scipy"]["max_relative_error"] < 1e-2
     assert 0 < ident["scipy"]["reference_cost"] < 1e-2
     statuses = {t["key"]: t["status"] for t in data["targets"]}
-    assert statuses == {"simulation_speedup": statuses["simulation_speedup"],
-                        "simulation_accuracy": statuses["simulation_accuracy"],
-                        "fit_speedup_excluding_compile": "SKIP",
-                        "fit_speedup_including_compile": "SKIP", "fit_accuracy": "SKIP"}
+    assert statuses == {
+        "simulation_speedup": statuses["simulation_speedup"],
+        "simulation_accuracy": statuses["simulation_accuracy"],
+        "fit_speedup_excluding_compile": "SKIP",
+        "fit_speedup_including_compile": "SKIP",
+        "fit_accuracy": "SKIP",
+    }
     assert statuses["simulation_speedup"] in ("PASS", "FAIL")
     # bgjax at rtol 1e-6 is closer to the DOP853 reference than RK45 at the same tolerance.
     assert statuses["simulation_accuracy"] == "PASS"

@@ -27,8 +27,9 @@ def synthetic_run(vehicle, inputs, channels, noise=0.05, seed=0):
 def qc_run(seed=0):
     road = bgjax.iso8608_profile(jax.random.key(1), length=60.0, spacing=0.05, road_class="C")
     inputs = bgjax.wheel_inputs(road, 10.0, layout="quarter_car")
-    return synthetic_run(bgjax.QuarterCar(**QC), inputs,
-                         ("sprung_acceleration", "suspension_deflection"), seed=seed)
+    return synthetic_run(
+        bgjax.QuarterCar(**QC), inputs, ("sprung_acceleration", "suspension_deflection"), seed=seed
+    )
 
 
 def test_quarter_car_stiffness_and_damping_are_recovered(tmp_path):
@@ -66,16 +67,24 @@ def test_full_car_eight_parameters_from_forty_percent_off():
         k_s=[30000.0, 28000.0, 25000.0, 26000.0], b_s=[2200.0, 2000.0, 1900.0, 2100.0],
         k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
     )  # fmt: skip
-    road = bgjax.iso8608_profile(jax.random.key(2), length=100.0, spacing=0.05,
-                                 road_class="C", tracks=bgjax.IndependentTracks())
+    road = bgjax.iso8608_profile(
+        jax.random.key(2),
+        length=100.0,
+        spacing=0.05,
+        road_class="C",
+        tracks=bgjax.IndependentTracks(),
+    )
     inputs = bgjax.wheel_inputs(road, 10.0, layout="full_car", wheelbase=2.6)
     channels = ["heave_acceleration", "roll_acceleration", "pitch_acceleration"] + [
         f"suspension_deflection_{c}" for c in bgjax.CORNERS
     ]
     run = synthetic_run(truth, inputs, channels, seed=3)
     sign = np.array([1, -1, 1, -1])
-    start = eqx.tree_at(lambda c: (c.k_s, c.b_s), truth,
-                        (truth.k_s * (1 + 0.4 * sign), truth.b_s * (1 - 0.4 * sign)))
+    start = eqx.tree_at(
+        lambda c: (c.k_s, c.b_s),
+        truth,
+        (truth.k_s * (1 + 0.4 * sign), truth.b_s * (1 - 0.4 * sign)),
+    )
     res = fit(start, run, free=["k_s", "b_s"])
     want = np.concatenate([np.asarray(truth.k_s), np.asarray(truth.b_s)])
     np.testing.assert_allclose(np.abs(res.start / want - 1), 0.4, rtol=1e-12)
@@ -88,20 +97,45 @@ def test_full_car_eight_parameters_from_forty_percent_off():
 
 def test_half_car_geometry_is_fitted_with_stiffness_and_damping():
     """Acceptance: half car with geometry, free k, b, alpha and l_m/l: within 3 %."""
-    p = dict(m=620.0, J=260.0, m_1=42.0, m_2=38.0, k_1=31000.0, k_2=29000.0, b_1=2100.0,
-             b_2=1900.0, k_p1=210000.0, k_p2=190000.0, b_p1=100.0, b_p2=100.0, alpha=1.25,
-             l=0.42, l_m=0.31, l_s=0.52, l_i=0.21)
+    p = dict(
+        m=620.0,
+        J=260.0,
+        m_1=42.0,
+        m_2=38.0,
+        k_1=31000.0,
+        k_2=29000.0,
+        b_1=2100.0,
+        b_2=1900.0,
+        k_p1=210000.0,
+        k_p2=190000.0,
+        b_p1=100.0,
+        b_p2=100.0,
+        alpha=1.25,
+        l=0.42,
+        l_m=0.31,
+        l_s=0.52,
+        l_i=0.21,
+    )
     truth = bgjax.HalfCar(**p)
-    road = bgjax.iso8608_profile(jax.random.key(4), length=100.0, spacing=0.05,
-                                 road_class="C", tracks=bgjax.IndependentTracks())
+    road = bgjax.iso8608_profile(
+        jax.random.key(4),
+        length=100.0,
+        spacing=0.05,
+        road_class="C",
+        tracks=bgjax.IndependentTracks(),
+    )
     inputs = bgjax.wheel_inputs(road, 10.0, layout="roll_half_car")
-    channels = ["heave_acceleration", "roll_acceleration", "suspension_deflection_1",
-                "suspension_deflection_2"]
+    channels = [
+        "heave_acceleration",
+        "roll_acceleration",
+        "suspension_deflection_1",
+        "suspension_deflection_2",
+    ]
     run = synthetic_run(truth, inputs, channels, seed=5)
-    start = bgjax.HalfCar(**dict(p, k_1=24000.0, k_2=35000.0, b_1=2600.0, b_2=1500.0,
-                                 alpha=1.05, l_m=0.25))
-    free = {"k_1": None, "k_2": None, "b_1": None, "b_2": None, "alpha": (0.2, 2.9),
-            "l_m": None}
+    start = bgjax.HalfCar(
+        **dict(p, k_1=24000.0, k_2=35000.0, b_1=2600.0, b_2=1500.0, alpha=1.05, l_m=0.25)
+    )
+    free = {"k_1": None, "k_2": None, "b_1": None, "b_2": None, "alpha": (0.2, 2.9), "l_m": None}
     res = fit(start, run, free=free)
     want = np.array([p[k] for k in free])
     np.testing.assert_allclose(res.estimate, want, rtol=0.03)
@@ -110,11 +144,32 @@ def test_half_car_geometry_is_fitted_with_stiffness_and_damping():
 
 def test_a_combination_the_data_cannot_separate_is_reported():
     # Without the wheel-position accelerations, l and l_m act only through l_m / l.
-    p = dict(m=620.0, J=260.0, m_1=42.0, m_2=38.0, k_1=31000.0, k_2=29000.0, b_1=2100.0,
-             b_2=1900.0, k_p1=210000.0, k_p2=190000.0, b_p1=100.0, b_p2=100.0, alpha=1.25,
-             l=0.42, l_m=0.31, l_s=0.52, l_i=0.21)
-    road = bgjax.iso8608_profile(jax.random.key(4), length=30.0, spacing=0.05,
-                                 road_class="C", tracks=bgjax.IndependentTracks())
+    p = dict(
+        m=620.0,
+        J=260.0,
+        m_1=42.0,
+        m_2=38.0,
+        k_1=31000.0,
+        k_2=29000.0,
+        b_1=2100.0,
+        b_2=1900.0,
+        k_p1=210000.0,
+        k_p2=190000.0,
+        b_p1=100.0,
+        b_p2=100.0,
+        alpha=1.25,
+        l=0.42,
+        l_m=0.31,
+        l_s=0.52,
+        l_i=0.21,
+    )
+    road = bgjax.iso8608_profile(
+        jax.random.key(4),
+        length=30.0,
+        spacing=0.05,
+        road_class="C",
+        tracks=bgjax.IndependentTracks(),
+    )
     inputs = bgjax.wheel_inputs(road, 10.0, layout="roll_half_car")
     run = synthetic_run(bgjax.HalfCar(**p), inputs, ["heave_acceleration", "roll_acceleration"])
     with pytest.warns(IdentifiabilityWarning, match="l_m"):
@@ -131,8 +186,9 @@ def test_a_minimiser_and_multistart_also_fit():
     res = fit(start, run, free=["k_s", "b_s"], n_starts=2, key=jax.random.key(7))
     assert res.starts_tried == 2
     np.testing.assert_allclose(res.estimate, [QC["k_s"], QC["b_s"]], rtol=0.01)
-    bfgs = fit(start, run, free=["k_s", "b_s"], solver=optx.BFGS(rtol=1e-9, atol=1e-12),
-               max_steps=200)
+    bfgs = fit(
+        start, run, free=["k_s", "b_s"], solver=optx.BFGS(rtol=1e-9, atol=1e-12), max_steps=200
+    )
     np.testing.assert_allclose(bfgs.estimate, res.estimate, rtol=1e-3)
 
 
@@ -158,8 +214,9 @@ def test_bad_fit_requests_are_clear_errors():
         fit(car, run, free=["k_spring"])
     with pytest.raises(ValueError, match="outside"):
         fit(car, run, free={"k_s": (1.0, 10.0)})
-    other = RideRun(run.road, run.measured, ("heave_acceleration", "suspension_deflection"),
-                    run.units)
+    other = RideRun(
+        run.road, run.measured, ("heave_acceleration", "suspension_deflection"), run.units
+    )
     with pytest.raises(ValueError, match="not outputs of QuarterCar"):
         fit(car, other, free=["k_s"])
     with pytest.raises(ValueError, match="no free parameters"):
@@ -218,8 +275,12 @@ def test_a_run_that_starts_off_equilibrium_is_fitted_with_its_initial_state():
     np.testing.assert_allclose(res.estimate, truth, rtol=0.005)
     assert np.all(np.abs(res.estimate - truth) < 3 * res.std)
     # The state the car was in, not the equilibrium 2 cm up: positions to 0.2 mm.
-    assert res.state_names == ("sprung_heave", "unsprung_heave", "sprung_heave_dot",
-                               "unsprung_heave_dot")
+    assert res.state_names == (
+        "sprung_heave",
+        "unsprung_heave",
+        "sprung_heave_dot",
+        "unsprung_heave_dot",
+    )
     np.testing.assert_allclose(res.initial_states[0][:2], x0[:2], atol=2e-4)
     road_start = float(run.road.elevation[0, 0])  # the equilibrium's body and wheel heights
     assert road_start > 0.005
@@ -228,8 +289,9 @@ def test_a_run_that_starts_off_equilibrium_is_fitted_with_its_initial_state():
         assert res.whiteness[0][channel]["ljung_box_p"] > 0.01
 
     with pytest.warns(UserWarning, match="not white"):
-        old = fit(start, run, free=["k_s", "b_s"], initial_state="equilibrium",
-                  covariance="classical")
+        old = fit(
+            start, run, free=["k_s", "b_s"], initial_state="equilibrium", covariance="classical"
+        )
     z_old = np.abs(old.estimate - truth) / old.std
     assert np.max(z_old) > 2.5, z_old
     assert np.max(np.abs(old.estimate / truth - 1)) > 3 * np.max(np.abs(res.estimate / truth - 1))

@@ -28,8 +28,9 @@ TRUTH = np.array([AXLE["r1"], AXLE["r4"], *ANCHORS["L"], *ANCHORS["E"]])
 START = np.array([0.23, 0.43, 0.48, 0.40, 0.18, -0.01])
 # The same options for both fits: the second reuses the first one's compiled functions. The
 # kerb strikes start at rest on a flat road: static equilibrium is the known initial state.
-OPTIONS = dict(rtol=1e-8, atol=1e-10, simulate_options=dict(rtol=1e-8, atol=1e-10),
-               initial_state="equilibrium")
+OPTIONS = dict(
+    rtol=1e-8, atol=1e-10, simulate_options=dict(rtol=1e-8, atol=1e-10), initial_state="equilibrium"
+)
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +94,13 @@ def test_a_start_whose_springs_cannot_carry_the_body_is_a_clear_error(kerb_strik
     # Inside the bounds, but with E and L at one height the damper mount D (E + r1 along the
     # horizontal arm) is level with L: the spring-damper axis is horizontal at the static pose.
     with pytest.raises(ValueError, match="cannot carry the body"):
-        bgjax.fit(start, _run(road, clean), free=FREE,
-                  starts=[{"L": (0.52, 0.29), "E": (0.21, 0.29)}], **OPTIONS)
+        bgjax.fit(
+            start,
+            _run(road, clean),
+            free=FREE,
+            starts=[{"L": (0.52, 0.29), "E": (0.21, 0.29)}],
+            **OPTIONS,
+        )
 
 
 def test_a_record_shorter_than_the_default_warm_up_says_what_to_do(kerb_strike):

@@ -9,17 +9,33 @@ import bgjax
 from bgjax._models import CORNERS, FullCar, modal_analysis
 
 FC = dict(
-    m_s=1450.0, I_xx=520.0, I_yy=2300.0,
-    m_u=[38.0, 39.0, 34.0, 35.0], k_s=[32e3, 31e3, 27e3, 28e3],
-    b_s=[2600.0, 2500.0, 2200.0, 2300.0], k_t=[210e3, 205e3, 200e3, 198e3],
-    b_t=[80.0, 90.0, 70.0, 75.0], a=1.15, b=1.55, t_f=1.58, t_r=1.54,
+    m_s=1450.0,
+    I_xx=520.0,
+    I_yy=2300.0,
+    m_u=[38.0, 39.0, 34.0, 35.0],
+    k_s=[32e3, 31e3, 27e3, 28e3],
+    b_s=[2600.0, 2500.0, 2200.0, 2300.0],
+    k_t=[210e3, 205e3, 200e3, 198e3],
+    b_t=[80.0, 90.0, 70.0, 75.0],
+    a=1.15,
+    b=1.55,
+    t_f=1.58,
+    t_r=1.54,
 )
 # Left-right symmetric, front and rear different.
 SYMMETRIC = dict(
-    m_s=1400.0, I_xx=480.0, I_yy=2100.0,
-    m_u=[40.0, 40.0, 35.0, 35.0], k_s=[30e3, 30e3, 26e3, 26e3],
-    b_s=[2400.0, 2400.0, 2100.0, 2100.0], k_t=[200e3, 200e3, 190e3, 190e3],
-    b_t=0.0, a=1.1, b=1.5, t_f=1.6, t_r=1.56,
+    m_s=1400.0,
+    I_xx=480.0,
+    I_yy=2100.0,
+    m_u=[40.0, 40.0, 35.0, 35.0],
+    k_s=[30e3, 30e3, 26e3, 26e3],
+    b_s=[2400.0, 2400.0, 2100.0, 2100.0],
+    k_t=[200e3, 200e3, 190e3, 190e3],
+    b_t=0.0,
+    a=1.1,
+    b=1.5,
+    t_f=1.6,
+    t_r=1.56,
 )
 
 
@@ -94,8 +110,11 @@ def test_motion_ratios_scale_the_wheel_rates():
     ratio = np.array([0.9, 0.9, 0.75, 0.8])
     modules = [bgjax.DirectSuspension(motion_ratio=r) for r in ratio]
     (_, damping, stiffness), _, _ = analyse(FullCar(**FC, suspensions=modules))
-    wheel_rates = {**FC, "k_s": ratio**2 * np.asarray(FC["k_s"]),
-                   "b_s": ratio**2 * np.asarray(FC["b_s"])}
+    wheel_rates = {
+        **FC,
+        "k_s": ratio**2 * np.asarray(FC["k_s"]),
+        "b_s": ratio**2 * np.asarray(FC["b_s"]),
+    }
     _, ref_damping, ref_stiffness, _, _ = reference_matrices(wheel_rates)
     np.testing.assert_allclose(stiffness, ref_stiffness, rtol=1e-12, atol=1e-8)
     np.testing.assert_allclose(damping, ref_damping, rtol=1e-12, atol=1e-10)
@@ -120,18 +139,21 @@ def test_frequency_response_of_outputs_against_reference():
         q = np.linalg.solve(stiffness + s * damping + s**2 * mass, forcing)
         road = np.concatenate([np.zeros((4, 7)), np.eye(4)], axis=1)
         body = q[0] + y[:, None] * q[1] - x[:, None] * q[2]
-        reference = np.concatenate([
-            s**2 * q[:3],
-            s**2 * body,
-            q[3:] - body,
-            (tyre_k + s * tyre_b)[:, None] * (road - q[3:]),
-        ])
+        reference = np.concatenate(
+            [
+                s**2 * q[:3],
+                s**2 * body,
+                q[3:] - body,
+                (tyre_k + s * tyre_b)[:, None] * (road - q[3:]),
+            ]
+        )
         for a, b, c, d in forms:
             a, b, c, d = map(np.asarray, (a, b, c, d))
             h = c @ np.linalg.solve(s * np.eye(a.shape[0]) - a, b) + d
             h = np.concatenate([h[:, :7], h[:, 7:11] + s * h[:, 11:]], axis=1)
-            np.testing.assert_allclose(h, reference, rtol=1e-8,
-                                       atol=1e-10 * np.abs(reference).max())
+            np.testing.assert_allclose(
+                h, reference, rtol=1e-8, atol=1e-10 * np.abs(reference).max()
+            )
 
 
 def test_power_variable_form_has_one_warp_eigenvalue_at_zero():
@@ -181,38 +203,64 @@ def test_symmetric_car_splits_into_bounce_pitch_and_roll_subsystems():
     a, b, h_f, h_r = p["a"], p["b"], p["t_f"] / 2, p["t_r"] / 2
     # Bounce–pitch: wheel pair coordinates z_f = (z_FL + z_FR)/2, z_r likewise.
     mass_bp = np.diag([p["m_s"], p["I_yy"], 2 * mu_f, 2 * mu_r])
-    stiffness_bp = 2 * np.array([
-        [k_f + k_r, -a * k_f + b * k_r, -k_f, -k_r],
-        [-a * k_f + b * k_r, a**2 * k_f + b**2 * k_r, a * k_f, -b * k_r],
-        [-k_f, a * k_f, k_f + kt_f, 0.0],
-        [-k_r, -b * k_r, 0.0, k_r + kt_r],
-    ])
+    stiffness_bp = 2 * np.array(
+        [
+            [k_f + k_r, -a * k_f + b * k_r, -k_f, -k_r],
+            [-a * k_f + b * k_r, a**2 * k_f + b**2 * k_r, a * k_f, -b * k_r],
+            [-k_f, a * k_f, k_f + kt_f, 0.0],
+            [-k_r, -b * k_r, 0.0, k_r + kt_r],
+        ]
+    )
     # Roll: antiphase coordinates d_f = (z_FR − z_FL)/2, d_r likewise.
     mass_roll = np.diag([p["I_xx"], 2 * mu_f, 2 * mu_r])
-    stiffness_roll = 2 * np.array([
-        [h_f**2 * k_f + h_r**2 * k_r, -h_f * k_f, -h_r * k_r],
-        [-h_f * k_f, k_f + kt_f, 0.0],
-        [-h_r * k_r, 0.0, k_r + kt_r],
-    ])
-    expected = np.sort(np.concatenate([
-        undamped_frequencies_hz(mass_bp, stiffness_bp),
-        undamped_frequencies_hz(mass_roll, stiffness_roll),
-    ]))
+    stiffness_roll = 2 * np.array(
+        [
+            [h_f**2 * k_f + h_r**2 * k_r, -h_f * k_f, -h_r * k_r],
+            [-h_f * k_f, k_f + kt_f, 0.0],
+            [-h_r * k_r, 0.0, k_r + kt_r],
+        ]
+    )
+    expected = np.sort(
+        np.concatenate(
+            [
+                undamped_frequencies_hz(mass_bp, stiffness_bp),
+                undamped_frequencies_hz(mass_roll, stiffness_roll),
+            ]
+        )
+    )
     np.testing.assert_allclose(modes.natural_frequencies, expected, rtol=1e-10)
 
 
 def test_equal_axles_decouple_heave_and_pitch():
     """a = b and equal front/rear corners: heave, pitch and roll are three quarter cars
     (sprung masses m_s/4, I_yy/(4a²), I_xx/(4(t/2)²)) plus a pure wheel warp mode."""
-    p = dict(m_s=1400.0, I_xx=480.0, I_yy=2100.0, m_u=38.0, k_s=29e3, b_s=2300.0,
-             k_t=200e3, b_t=0.0, a=1.3, b=1.3, t_f=1.58, t_r=1.58)
+    p = dict(
+        m_s=1400.0,
+        I_xx=480.0,
+        I_yy=2100.0,
+        m_u=38.0,
+        k_s=29e3,
+        b_s=2300.0,
+        k_t=200e3,
+        b_t=0.0,
+        a=1.3,
+        b=1.3,
+        t_f=1.58,
+        t_r=1.58,
+    )
     _, _, modes = analyse(FullCar(**p))
     half_track = p["t_f"] / 2
-    expected = np.concatenate([
-        quarter_car_frequencies_hz(m_s, p["m_u"], p["k_s"], p["k_t"])
-        for m_s in (p["m_s"] / 4, p["I_yy"] / (4 * p["a"] ** 2),
-                    p["I_xx"] / (4 * half_track**2))
-    ] + [[np.sqrt((p["k_s"] + p["k_t"]) / p["m_u"]) / (2 * np.pi)]])
+    expected = np.concatenate(
+        [
+            quarter_car_frequencies_hz(m_s, p["m_u"], p["k_s"], p["k_t"])
+            for m_s in (
+                p["m_s"] / 4,
+                p["I_yy"] / (4 * p["a"] ** 2),
+                p["I_xx"] / (4 * half_track**2),
+            )
+        ]
+        + [[np.sqrt((p["k_s"] + p["k_t"]) / p["m_u"]) / (2 * np.pi)]]
+    )
     np.testing.assert_allclose(modes.natural_frequencies, np.sort(expected), rtol=1e-10)
     shapes = np.asarray(modes.mode_shapes)
     heave_modes = np.abs(shapes[0]) > 1e-8 * np.abs(shapes).max()

@@ -206,5 +206,6 @@ def test_vmap_over_parameter_batches():
     ks = jnp.linspace(2e4, 4e4, 5)
     K = jax.vmap(lambda k: HalfCar(**dict(PARAMS, k_1=k, k_2=k)).mbk()[2])(ks)
     for i, k in enumerate(np.asarray(ks)):
-        np.testing.assert_allclose(K[i], reference_mbk(dict(PARAMS, k_1=k, k_2=k))[2],
-                                   rtol=1e-12, atol=1e-8)
+        np.testing.assert_allclose(
+            K[i], reference_mbk(dict(PARAMS, k_1=k, k_2=k))[2], rtol=1e-12, atol=1e-8
+        )

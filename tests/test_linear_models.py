@@ -23,10 +23,18 @@ from bgjax._models import (
 
 QC = dict(m_s=317.5, m_u=45.4, k_s=22e3, b_s=1.4e3, k_t=192e3, b_t=60.0)
 FC = dict(
-    m_s=1450.0, I_xx=520.0, I_yy=2300.0,
-    m_u=[38.0, 39.0, 34.0, 35.0], k_s=[32e3, 31e3, 27e3, 28e3],
-    b_s=[2600.0, 2500.0, 2200.0, 2300.0], k_t=[210e3, 205e3, 200e3, 198e3],
-    b_t=[80.0, 90.0, 70.0, 75.0], a=1.15, b=1.55, t_f=1.58, t_r=1.54,
+    m_s=1450.0,
+    I_xx=520.0,
+    I_yy=2300.0,
+    m_u=[38.0, 39.0, 34.0, 35.0],
+    k_s=[32e3, 31e3, 27e3, 28e3],
+    b_s=[2600.0, 2500.0, 2200.0, 2300.0],
+    k_t=[210e3, 205e3, 200e3, 198e3],
+    b_t=[80.0, 90.0, 70.0, 75.0],
+    a=1.15,
+    b=1.55,
+    t_f=1.58,
+    t_r=1.54,
 )
 FREQUENCIES_HZ = (0.3, 1.1, 4.0, 11.0, 27.0)
 
@@ -62,7 +70,7 @@ def transfer(a, b, c, d, omega):
 def combine_road(h, n_f, n_r, omega):
     """Merge the z0 and ż0 columns of a transfer matrix with ż0 = jω z0."""
     return np.concatenate(
-        [h[:, :n_f], h[:, n_f:n_f + n_r] + 1j * omega * h[:, n_f + n_r:]], axis=1
+        [h[:, :n_f], h[:, n_f : n_f + n_r] + 1j * omega * h[:, n_f + n_r :]], axis=1
     )
 
 
@@ -119,7 +127,9 @@ def test_lagrangian_state_space_layout():
     np.testing.assert_array_equal(b[:7], 0.0)
     np.testing.assert_allclose(mass @ b[7:], inputs, atol=1e-9)
     assert model.output_names[:3] == (
-        "heave_acceleration", "roll_acceleration", "pitch_acceleration"
+        "heave_acceleration",
+        "roll_acceleration",
+        "pitch_acceleration",
     )
     assert len(model.input_names) == 15
 
@@ -177,10 +187,16 @@ def test_output_channels_of_a_hand_built_model():
     k, b = np.array([5.0, 3.0, 2.0]), np.array([0.2, 0.1, 0.0])
     force_input = np.array([[0.0], [1.0]])
     model = LinearRideModel(
-        mass=mass, transformer=transformer, road_transformer=road_transformer,
-        stiffness=k, damping=b, force_input=force_input,
-        coordinates=("x1", "x2"), elements=("ground", "link", "wall"),
-        road_inputs=("base",), force_inputs=("push",),
+        mass=mass,
+        transformer=transformer,
+        road_transformer=road_transformer,
+        stiffness=k,
+        damping=b,
+        force_input=force_input,
+        coordinates=("x1", "x2"),
+        elements=("ground", "link", "wall"),
+        road_inputs=("base",),
+        force_inputs=("push",),
         outputs=(
             AccelerationOutput("a2", [0.0, 1.0]),
             DisplacementOutput("x1_from_base", [1.0, 0.0], [1.0]),
@@ -200,12 +216,14 @@ def test_output_channels_of_a_hand_built_model():
         q = np.linalg.solve(dynamic, rhs)
         base = np.array([0.0, 1.0])
         deflection = transformer @ q - road_transformer @ base[None, :]
-        reference = np.stack([
-            s**2 * q[1],
-            q[0] - base,
-            (k[0] + s * b[0]) * deflection[0],
-            deflection[1],
-        ])
+        reference = np.stack(
+            [
+                s**2 * q[1],
+                q[0] - base,
+                (k[0] + s * b[0]) * deflection[0],
+                deflection[1],
+            ]
+        )
         for form in both_forms(model):
             got = combine_road(transfer(*form, omega), 1, 1, omega)
             np.testing.assert_allclose(got, reference, rtol=1e-10, atol=1e-13)
@@ -213,9 +231,15 @@ def test_output_channels_of_a_hand_built_model():
 
 def test_structural_errors_name_the_problem():
     good = dict(
-        mass=np.eye(2), transformer=np.eye(2), road_transformer=np.zeros((2, 1)),
-        stiffness=np.ones(2), damping=np.zeros(2), force_input=np.eye(2),
-        coordinates=("a", "b"), elements=("e1", "e2"), road_inputs=("r",),
+        mass=np.eye(2),
+        transformer=np.eye(2),
+        road_transformer=np.zeros((2, 1)),
+        stiffness=np.ones(2),
+        damping=np.zeros(2),
+        force_input=np.eye(2),
+        coordinates=("a", "b"),
+        elements=("e1", "e2"),
+        road_inputs=("r",),
         force_inputs=("f1", "f2"),
     )
     LinearRideModel(**good)
@@ -229,9 +253,7 @@ def test_structural_errors_name_the_problem():
         "positive definite": dict(mass=np.array([[1.0, 2.0], [2.0, 1.0]])),
         "stiffnesses must be positive": dict(stiffness=np.array([1.0, 0.0])),
         "damping must be non-negative": dict(damping=np.array([0.0, -1.0])),
-        "not one of the model's elements": dict(
-            outputs=(ElementForceOutput("load", "tyre"),)
-        ),
+        "not one of the model's elements": dict(outputs=(ElementForceOutput("load", "tyre"),)),
         "coordinates must have shape": dict(outputs=(AccelerationOutput("acc", [1.0]),)),
     }
     for message, change in bad_cases.items():
@@ -270,9 +292,12 @@ def test_vmap_over_parameter_batches():
     rng = np.random.default_rng(0)
     n = 16
     batch = {
-        "m_s": rng.uniform(250, 450, n), "m_u": rng.uniform(30, 60, n),
-        "k_s": rng.uniform(15e3, 40e3, n), "b_s": rng.uniform(800, 3000, n),
-        "k_t": rng.uniform(150e3, 250e3, n), "b_t": rng.uniform(0, 200, n),
+        "m_s": rng.uniform(250, 450, n),
+        "m_u": rng.uniform(30, 60, n),
+        "k_s": rng.uniform(15e3, 40e3, n),
+        "b_s": rng.uniform(800, 3000, n),
+        "k_t": rng.uniform(150e3, 250e3, n),
+        "b_t": rng.uniform(0, 200, n),
     }
 
     def state_matrix(params):
@@ -283,10 +308,12 @@ def test_vmap_over_parameter_batches():
     for i in range(n):
         p = {k: v[i] for k, v in batch.items()}
         mass, damping, stiffness = quarter_car_reference(**p)
-        reference = np.block([
-            [np.zeros((2, 2)), np.eye(2)],
-            [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)],
-        ])
+        reference = np.block(
+            [
+                [np.zeros((2, 2)), np.eye(2)],
+                [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)],
+            ]
+        )
         np.testing.assert_allclose(got[i], reference, rtol=1e-12, atol=1e-12)
 
 
@@ -303,8 +330,7 @@ def test_jit_does_not_recompile_for_new_values():
     assert not np.allclose(first[0], second[0])
     np.testing.assert_allclose(
         second[0],
-        FullCar(**{**FC, "k_s": np.asarray(FC["k_s"]) * 1.1, "a": FC["a"] + 0.05})
-        .state_space()[0],
+        FullCar(**{**FC, "k_s": np.asarray(FC["k_s"]) * 1.1, "a": FC["a"] + 0.05}).state_space()[0],
         rtol=1e-12,
     )
 
@@ -342,5 +368,6 @@ def test_state_space_exponential_matches_scipy_step_free_decay():
         np.testing.assert_allclose(
             c_p @ scipy.linalg.expm(a_p * time) @ x_p,
             c_l @ scipy.linalg.expm(a_l * time) @ x_l,
-            rtol=1e-9, atol=1e-12,
+            rtol=1e-9,
+            atol=1e-12,
         )

@@ -10,10 +10,18 @@ from bgjax._models import FullCar, QuarterCar, modal_analysis
 
 QC = dict(m_s=317.5, m_u=45.4, k_s=22e3, b_s=1.4e3, k_t=192e3, b_t=60.0)
 FC = dict(
-    m_s=1450.0, I_xx=520.0, I_yy=2300.0,
-    m_u=[38.0, 39.0, 34.0, 35.0], k_s=[32e3, 31e3, 27e3, 28e3],
-    b_s=[2600.0, 2500.0, 2200.0, 2300.0], k_t=[210e3, 205e3, 200e3, 198e3],
-    b_t=[80.0, 90.0, 70.0, 75.0], a=1.15, b=1.55, t_f=1.58, t_r=1.54,
+    m_s=1450.0,
+    I_xx=520.0,
+    I_yy=2300.0,
+    m_u=[38.0, 39.0, 34.0, 35.0],
+    k_s=[32e3, 31e3, 27e3, 28e3],
+    b_s=[2600.0, 2500.0, 2200.0, 2300.0],
+    k_t=[210e3, 205e3, 200e3, 198e3],
+    b_t=[80.0, 90.0, 70.0, 75.0],
+    a=1.15,
+    b=1.55,
+    t_f=1.58,
+    t_r=1.54,
 )
 
 
@@ -31,10 +39,12 @@ def state_matrix(mass, damping, stiffness):
     """The Lagrangian state matrix, written here in numpy."""
     mass, damping, stiffness = map(np.asarray, (mass, damping, stiffness))
     n = mass.shape[0]
-    return np.block([
-        [np.zeros((n, n)), np.eye(n)],
-        [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)],
-    ])
+    return np.block(
+        [
+            [np.zeros((n, n)), np.eye(n)],
+            [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)],
+        ]
+    )
 
 
 def as_arrays(p):
@@ -75,8 +85,9 @@ def test_mode_shapes_solve_the_undamped_problem():
     shapes = np.asarray(modes.mode_shapes)
     omega_sq = (2 * np.pi * np.asarray(modes.natural_frequencies)) ** 2
     np.testing.assert_allclose(shapes.T @ mass @ shapes, np.eye(7), atol=1e-12)
-    np.testing.assert_allclose(stiffness @ shapes, mass @ shapes * omega_sq, rtol=1e-9,
-                               atol=1e-9 * np.abs(stiffness).max())
+    np.testing.assert_allclose(
+        stiffness @ shapes, mass @ shapes * omega_sq, rtol=1e-9, atol=1e-9 * np.abs(stiffness).max()
+    )
     reference = np.sqrt(scipy.linalg.eigh(stiffness, mass, eigvals_only=True)) / (2 * np.pi)
     np.testing.assert_allclose(modes.natural_frequencies, reference, rtol=1e-11)
     # Sign convention: the largest entry of each mode shape is positive.
@@ -134,9 +145,9 @@ def frequencies_and_ratios(modes):
 
 
 def test_quarter_car_gradients_match_finite_differences():
-    jacobian = jax.jit(jax.jacrev(
-        lambda p: frequencies_and_ratios(modal_analysis(QuarterCar(**p)))
-    ))
+    jacobian = jax.jit(
+        jax.jacrev(lambda p: frequencies_and_ratios(modal_analysis(QuarterCar(**p))))
+    )
     params = as_arrays(QC)
     grads = jacobian(params)
     numpy_params = {k: np.asarray(v) for k, v in params.items()}
@@ -148,15 +159,20 @@ def test_quarter_car_gradients_match_finite_differences():
 
 def test_full_car_gradients_match_finite_differences():
     """Asymmetric car: distinct frequencies, so every eigenvector is differentiable."""
-    jacobian = jax.jit(jax.jacrev(
-        lambda p: frequencies_and_ratios(modal_analysis(FullCar(**p)))
-    ))
+    jacobian = jax.jit(jax.jacrev(lambda p: frequencies_and_ratios(modal_analysis(FullCar(**p)))))
     params = as_arrays(FC)
     grads = jacobian(params)
     numpy_params = {k: np.asarray(v) for k, v in params.items()}
     f = lambda p: np.asarray(frequencies_and_ratios(full_modes(as_arrays(p))))  # noqa: E731
-    for name, index in (("m_s", None), ("k_s", 0), ("k_s", 3), ("b_s", 2), ("I_xx", None),
-                        ("a", None), ("t_r", None)):
+    for name, index in (
+        ("m_s", None),
+        ("k_s", 0),
+        ("k_s", 3),
+        ("b_s", 2),
+        ("I_xx", None),
+        ("a", None),
+        ("t_r", None),
+    ):
         fd = central_difference(f, numpy_params, name, index)
         got = grads[name] if index is None else grads[name][:, index]
         np.testing.assert_allclose(got, fd, rtol=2e-5, atol=1e-9)
@@ -170,11 +186,22 @@ def test_gradients_finite_at_a_perfectly_symmetric_car():
     sum over each repeated group (the part that is differentiable) matches finite
     differences."""
     m_s, half_length, half_track = 1400.0, 1.3, 0.79
-    params = as_arrays(dict(
-        m_s=m_s, I_xx=m_s * half_track**2, I_yy=m_s * half_length**2, m_u=38.0, k_s=29e3,
-        b_s=2300.0, k_t=200e3, b_t=50.0, a=half_length, b=half_length,
-        t_f=2 * half_track, t_r=2 * half_track,
-    ))
+    params = as_arrays(
+        dict(
+            m_s=m_s,
+            I_xx=m_s * half_track**2,
+            I_yy=m_s * half_length**2,
+            m_u=38.0,
+            k_s=29e3,
+            b_s=2300.0,
+            k_t=200e3,
+            b_t=50.0,
+            a=half_length,
+            b=half_length,
+            t_f=2 * half_track,
+            t_r=2 * half_track,
+        )
+    )
     modes = full_modes(params)
     frequencies = np.asarray(modes.natural_frequencies)
     np.testing.assert_allclose(frequencies[:3], frequencies[0], rtol=1e-12)
@@ -183,10 +210,12 @@ def test_gradients_finite_at_a_perfectly_symmetric_car():
     def totals(p):
         # [everything, the repeated body group alone]
         modes = modal_analysis(FullCar(**p))
-        return jnp.stack([
-            jnp.sum(modes.natural_frequencies) + jnp.sum(modes.damping_ratios),
-            jnp.sum(modes.natural_frequencies[:3]),
-        ])
+        return jnp.stack(
+            [
+                jnp.sum(modes.natural_frequencies) + jnp.sum(modes.damping_ratios),
+                jnp.sum(modes.natural_frequencies[:3]),
+            ]
+        )
 
     grads = jax.jit(jax.jacrev(totals))(params)
     for name, value in grads.items():
@@ -202,8 +231,7 @@ def test_gradients_finite_at_a_perfectly_symmetric_car():
     # eigenvalues come out equal bit for bit (inf, then NaN), a few ulps where rounding splits
     # them (derivatives near 1e12). Which one depends on the CPU's rounding; either way no
     # derivative (1 % away from this symmetry the same gradient stays below 100).
-    assert not all(np.all(np.isfinite(v)) and np.all(np.abs(v) < 1e6)
-                   for v in naive_grads.values())
+    assert not all(np.all(np.isfinite(v)) and np.all(np.abs(v) < 1e6) for v in naive_grads.values())
 
     numpy_params = {k: np.asarray(v) for k, v in params.items()}
 

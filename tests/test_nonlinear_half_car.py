@@ -40,13 +40,24 @@ def roll_road(profile):
 
 
 def cosine_road(height, tracks="right"):
-    return roll_road(bgjax.cosine_bump(height, 0.5, start=0.5, road_length=ROAD_LENGTH,
-                                       spacing=SPACING, tracks=tracks))
+    return roll_road(
+        bgjax.cosine_bump(
+            height, 0.5, start=0.5, road_length=ROAD_LENGTH, spacing=SPACING, tracks=tracks
+        )
+    )
 
 
 def kerb_road(height):
-    return roll_road(bgjax.kerb(height, ramp_length=KERB_RAMP, start=KERB_START,
-                                road_length=ROAD_LENGTH, spacing=SPACING, tracks="right"))
+    return roll_road(
+        bgjax.kerb(
+            height,
+            ramp_length=KERB_RAMP,
+            start=KERB_START,
+            road_length=ROAD_LENGTH,
+            spacing=SPACING,
+            tracks="right",
+        )
+    )
 
 
 # One compiled simulation serves every test (simulate_nonlinear compiles once per grid size
@@ -94,11 +105,13 @@ class NumpyHalfCar:
         (b1, g1), (b2, g2) = (np_beta1_and_gradient(q0, s, geometry) for s in (1, -1))
         self.beta1_static = np.array([b1, b2])
         # Heave and roll of the body: −Σ ∂β1_j/∂(z, φ) F0_j − (m g, 0) = 0.
-        self.f0 = np.linalg.solve(np.array([[g1[0], g2[0]], [g1[1], g2[1]]]),
-                                  np.array([-p["m"] * G, 0.0]))
+        self.f0 = np.linalg.solve(
+            np.array([[g1[0], g2[0]], [g1[1], g2[1]]]), np.array([-p["m"] * G, 0.0])
+        )
         # Wheels: −∂β1_j/∂z_j F0_j − m_j g + F_t,j = 0.
-        self.tyre0 = np.array([p["m_1"] * G + g1[2] * self.f0[0],
-                               p["m_2"] * G + g2[3] * self.f0[1]])
+        self.tyre0 = np.array(
+            [p["m_1"] * G + g1[2] * self.f0[0], p["m_2"] * G + g2[3] * self.f0[1]]
+        )
         self.k = np.array([p["k_1"], p["k_2"]])
         self.b = np.array([p["b_1"], p["b_2"]])
         self.kp = np.array([p["k_p1"], p["k_p2"]])
@@ -162,8 +175,9 @@ def test_small_inputs_agree_with_the_linear_half_car_and_the_gap_grows_quadratic
         reference = bgjax.simulate(linear, road)
         assert bool(nonlinear.success)
         scale = np.max(np.abs(np.asarray(reference.outputs)), axis=0)
-        gaps.append(np.max(np.abs(np.asarray(nonlinear.outputs - reference.outputs)), axis=0)
-                    / scale)
+        gaps.append(
+            np.max(np.abs(np.asarray(nonlinear.outputs - reference.outputs)), axis=0) / scale
+        )
     small, large = gaps
     assert np.all(small < 2e-2), small
     # Relative gap ∝ amplitude, i.e. the absolute difference ∝ amplitude².
@@ -183,12 +197,21 @@ def test_tangent_is_the_linear_half_car_for_a_vertical_damper_and_the_small_inpu
     a, b = car.tangent_state_space()
     assert np.max(np.abs(np.asarray(a - car.linearised().state_space()[0]))) > 1.0
     road = cosine_road(1e-3)
-    u = np.concatenate([np.zeros((road.ts.shape[0], 4)), road.elevation, road.elevation_rate],
-                       axis=1)
+    u = np.concatenate(
+        [np.zeros((road.ts.shape[0], 4)), road.elevation, road.elevation_rate], axis=1
+    )
     u_end = u.copy()
     u_end[:-1, 4:6] = u[1:, 4:6]  # z0 at each interval's end; its slope stays
-    xs, _, ok = simulate_lti(a, b, jnp.zeros((1, 8)), jnp.zeros((1, 8)), road.ts,
-                             jnp.asarray(u), jnp.asarray(u_end), X_REST)
+    xs, _, ok = simulate_lti(
+        a,
+        b,
+        jnp.zeros((1, 8)),
+        jnp.zeros((1, 8)),
+        road.ts,
+        jnp.asarray(u),
+        jnp.asarray(u_end),
+        X_REST,
+    )
     nonlinear = simulate(car, road, X_REST)
     scale = np.max(np.abs(np.asarray(xs)), axis=0)
     gap = np.max(np.abs(np.asarray(nonlinear.states - xs)), axis=0) / scale
@@ -228,19 +251,28 @@ def test_large_kerb_strike_matches_an_independent_scipy_reference():
     # The arm swings through a large angle: far outside the linear range.
     assert np.max(np.abs(expected[:, 2])) > 0.05
     # Outputs: suspension deflection and dynamic tyre load, from the reference states.
-    deflection = np.array([np_beta1(expected[:, :4], 1, SLANTED) - ref.beta1_static[0],
-                           np_beta1(expected[:, :4], -1, SLANTED) - ref.beta1_static[1]]).T
-    np.testing.assert_allclose(res["suspension_deflection_1"], deflection[:, 0],
-                               atol=1e-8 * np.max(np.abs(deflection[:, 0])))
+    deflection = np.array(
+        [
+            np_beta1(expected[:, :4], 1, SLANTED) - ref.beta1_static[0],
+            np_beta1(expected[:, :4], -1, SLANTED) - ref.beta1_static[1],
+        ]
+    ).T
+    np.testing.assert_allclose(
+        res["suspension_deflection_1"],
+        deflection[:, 0],
+        atol=1e-8 * np.max(np.abs(deflection[:, 0])),
+    )
     z0 = np.stack([np_kerb(t, height) for t in ts])
     # Outputs read the input at the start of each interval: the slope just after the sample.
     z0d = np.diff(z0[:, 0], append=z0[-1, 0]) / (ts[1] - ts[0])
     tyre = PARAMS["k_p1"] * (z0[:, 0] - expected[:, 2]) + PARAMS["b_p1"] * (z0d - expected[:, 6])
     np.testing.assert_allclose(res["tyre_load_1"], tyre, atol=1e-8 * np.max(np.abs(tyre)))
-    accel = np.stack([ref.rhs(xk, z, np.array([zd, 0.0]))[4:]
-                      for xk, z, zd in zip(expected, z0, z0d)])
-    np.testing.assert_allclose(res["heave_acceleration"], accel[:, 0],
-                               atol=1e-8 * np.max(np.abs(accel[:, 0])))
+    accel = np.stack(
+        [ref.rhs(xk, z, np.array([zd, 0.0]))[4:] for xk, z, zd in zip(expected, z0, z0d)]
+    )
+    np.testing.assert_allclose(
+        res["heave_acceleration"], accel[:, 0], atol=1e-8 * np.max(np.abs(accel[:, 0]))
+    )
 
 
 def test_energy_is_conserved_without_dampers():
@@ -266,6 +298,7 @@ def test_gradient_of_rms_heave_acceleration_matches_finite_differences():
     grads = eqx.filter_jit(eqx.filter_grad(rms_heave))(car)
     # The arm length, and the damper top's lateral position.
     for where, index in ((lambda c: c.geometry.r4, ()), (lambda c: c.L, 0)):
+
         def shifted(delta):
             return float(rms_heave(eqx.tree_at(where, car, where(car).at[index].add(delta))))
 
@@ -301,8 +334,9 @@ def test_bad_parameters_and_inputs_give_clear_errors():
         bgjax.SwingAxle(r1=0.25, r2=0.2, r4=-0.4)
     car = make_car()
     ts = jnp.linspace(0.0, 1.0, 11)
-    quarter = bgjax.WheelInputs(ts, jnp.zeros((11, 1)), jnp.zeros((11, 1)), jnp.zeros(0),
-                                wheel_names=("wheel",))
+    quarter = bgjax.WheelInputs(
+        ts, jnp.zeros((11, 1)), jnp.zeros((11, 1)), jnp.zeros(0), wheel_names=("wheel",)
+    )
     with pytest.raises(ValueError, match="roll_half_car"):
         simulate_nonlinear(car, quarter)
     with pytest.raises(ValueError, match="forces must have shape"):
@@ -368,8 +402,16 @@ def test_forward_mode_derivative_matches_finite_differences():
     def rms_heave(r4):
         # Forward mode through diffrax, as bgjax.fit takes it (checks=False, its route).
         c = eqx.tree_at(lambda c: c.geometry.r4, car, r4)
-        res = simulate_nonlinear(c, road, initial_state=X_REST, rtol=1e-10, atol=1e-12,
-                                 adjoint=diffrax.ForwardMode(), throw=False, checks=False)
+        res = simulate_nonlinear(
+            c,
+            road,
+            initial_state=X_REST,
+            rtol=1e-10,
+            atol=1e-12,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+            checks=False,
+        )
         return jnp.sqrt(jnp.mean(res["heave_acceleration"] ** 2))
 
     r4 = car.geometry.r4

@@ -36,8 +36,11 @@ FULL_WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 
 
 def _hashes(folder: Path) -> dict[str, str]:
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())
-            if p.is_file()}
+    return {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.iterdir())
+        if p.is_file()
+    }
 
 
 def _write_table(folder: Path, stem: str, header, rows, meta=None, suffix=".csv") -> Path:
@@ -98,11 +101,20 @@ def _full_run(n=N, seed=1, name="sample"):
         jump_ts=jnp.asarray([0.7, 0.9]),
         wheel_names=FULL_WHEELS,
     )
-    channels = ("heave_acceleration", "pitch_acceleration", "suspension_deflection_RL",
-                "tyre_load_FR")
+    channels = (
+        "heave_acceleration",
+        "pitch_acceleration",
+        "suspension_deflection_RL",
+        "tyre_load_FR",
+    )
     measured = rng.normal(size=(n, 4)) * np.array([1.0, 0.1, 0.01, 1e3]) + np.pi / 7
-    return RideRun(road=road, measured=jnp.asarray(measured), channels=channels,
-                   units=("m/s^2", "rad/s^2", "m", "N"), name=name)
+    return RideRun(
+        road=road,
+        measured=jnp.asarray(measured),
+        channels=channels,
+        units=("m/s^2", "rad/s^2", "m", "N"),
+        name=name,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -111,11 +123,39 @@ def _full_run(n=N, seed=1, name="sample"):
 
 def test_layout_channels_are_the_models_outputs():
     quarter = bgjax.QuarterCar(m_s=300, m_u=40, k_s=2e4, b_s=1500, k_t=2e5, b_t=0)
-    half = bgjax.HalfCar(m=600, J=250, m_1=40, m_2=40, k_1=3e4, k_2=3e4, b_1=2e3, b_2=2e3,
-                         k_p1=2e5, k_p2=2e5, b_p1=0, b_p2=0, alpha=1.2, l=0.4, l_m=0.3,
-                         l_s=0.5, l_i=0.2)
-    full = bgjax.FullCar(m_s=1200, I_xx=420, I_yy=1800, m_u=40, k_s=3e4, b_s=2200, k_t=2e5,
-                         b_t=60, a=1.1, b=1.5, t_f=1.5, t_r=1.48)
+    half = bgjax.HalfCar(
+        m=600,
+        J=250,
+        m_1=40,
+        m_2=40,
+        k_1=3e4,
+        k_2=3e4,
+        b_1=2e3,
+        b_2=2e3,
+        k_p1=2e5,
+        k_p2=2e5,
+        b_p1=0,
+        b_p2=0,
+        alpha=1.2,
+        l=0.4,
+        l_m=0.3,
+        l_s=0.5,
+        l_i=0.2,
+    )
+    full = bgjax.FullCar(
+        m_s=1200,
+        I_xx=420,
+        I_yy=1800,
+        m_u=40,
+        k_s=3e4,
+        b_s=2200,
+        k_t=2e5,
+        b_t=60,
+        a=1.1,
+        b=1.5,
+        t_f=1.5,
+        t_r=1.48,
+    )
     for layout, model in (("quarter_car", quarter), ("roll_half_car", half), ("full_car", full)):
         linear = eqx.filter_eval_shape(lambda m: m.linear_model(), model)
         spec = _LAYOUTS[layout]
@@ -160,10 +200,13 @@ def test_csv_round_trip_is_exact(tmp_path):
     assert loaded.name == "sample"
     assert loaded.channels == run.channels and loaded.units == run.units
     assert loaded.road.wheel_names == FULL_WHEELS
-    for got, want in ((loaded.ts, run.ts), (loaded.measured, run.measured),
-                      (loaded.road.elevation, run.road.elevation),
-                      (loaded.road.elevation_rate, run.road.elevation_rate),
-                      (loaded.road.jump_ts, run.road.jump_ts)):
+    for got, want in (
+        (loaded.ts, run.ts),
+        (loaded.measured, run.measured),
+        (loaded.road.elevation, run.road.elevation),
+        (loaded.road.elevation_rate, run.road.elevation_rate),
+        (loaded.road.jump_ts, run.road.jump_ts),
+    ):
         assert got.dtype == jnp.float64
         np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
 
@@ -176,8 +219,9 @@ def test_npz_round_trip_and_sidecar_npz(tmp_path):
         assert json.loads(str(archive["metadata"]))["name"] == "npz run"
     [loaded] = load_ride_data(tmp_path / "a.npz")
     np.testing.assert_array_equal(np.asarray(loaded.measured), np.asarray(run.measured))
-    np.testing.assert_array_equal(np.asarray(loaded.road.elevation_rate),
-                                  np.asarray(run.road.elevation_rate))
+    np.testing.assert_array_equal(
+        np.asarray(loaded.road.elevation_rate), np.asarray(run.road.elevation_rate)
+    )
     assert loaded.name == "npz run" and loaded.channels == run.channels
 
     # an NPZ of plain arrays with a JSON sidecar beside it
@@ -222,19 +266,25 @@ def test_resampling_matches_numpy_interp(tmp_path):
     values = rng.normal(size=(N, 3))
     table = np.column_stack([ts, values])
     path = _quarter_file(tmp_path, table=table)
-    error = _expect_error(tmp_path, path, ["run.csv", "'time'", "not uniform", "resample"],
-                          min_samples=2)
+    error = _expect_error(
+        tmp_path, path, ["run.csv", "'time'", "not uniform", "resample"], min_samples=2
+    )
     assert error.column == "time" and error.row >= 3
 
     [run] = load_ride_data(path, resample=0.005)
     grid = ts[0] + 0.005 * np.arange(int((ts[-1] - ts[0]) / 0.005) + 1)
     np.testing.assert_allclose(np.asarray(run.ts), grid, rtol=0, atol=1e-15)
     assert grid[-1] <= ts[-1]
-    np.testing.assert_allclose(np.asarray(run.road.elevation[:, 0]),
-                               np.interp(grid, ts, values[:, 0]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(run.road.elevation[:, 0]), np.interp(grid, ts, values[:, 0]), rtol=0, atol=1e-15
+    )
     for j in (1, 2):
-        np.testing.assert_allclose(np.asarray(run.measured[:, j - 1]),
-                                   np.interp(grid, ts, values[:, j]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            np.asarray(run.measured[:, j - 1]),
+            np.interp(grid, ts, values[:, j]),
+            rtol=0,
+            atol=1e-15,
+        )
     slope = np.diff(np.interp(grid, ts, values[:, 0])) / 0.005
     np.testing.assert_allclose(np.asarray(run.road.elevation_rate[:-1, 0]), slope, rtol=1e-9)
     assert float(run.road.elevation_rate[-1, 0]) == float(run.road.elevation_rate[-2, 0])
@@ -250,13 +300,25 @@ def test_profile_plus_speed_gives_delayed_rear_wheels(tmp_path):
     left, right = 0.01 * rng.normal(size=N), 0.01 * rng.normal(size=N)
     speed, wheelbase = 12.5, 2.5  # the rear wheels follow 0.2 s = 20 samples later
     meta = {
-        "layout": "full_car", "road_input": "profile", "speed": speed, "wheelbase": wheelbase,
-        "units": {"time": "s", "profile_left": "mm", "profile_right": "mm",
-                  "heave_acceleration": "g"},
+        "layout": "full_car",
+        "road_input": "profile",
+        "speed": speed,
+        "wheelbase": wheelbase,
+        "units": {
+            "time": "s",
+            "profile_left": "mm",
+            "profile_right": "mm",
+            "heave_acceleration": "g",
+        },
     }
     rows = _table_rows(np.column_stack([ts, 1e3 * left, 1e3 * right, rng.normal(size=N)]))
-    path = _write_table(tmp_path, "profile", ["time", "profile_left", "profile_right",
-                                              "heave_acceleration"], rows, meta)
+    path = _write_table(
+        tmp_path,
+        "profile",
+        ["time", "profile_left", "profile_right", "heave_acceleration"],
+        rows,
+        meta,
+    )
     [run] = load_ride_data(path)
     np.testing.assert_array_equal(np.asarray(run.ts), ts)
     delay = wheelbase / speed
@@ -268,8 +330,9 @@ def test_profile_plus_speed_gives_delayed_rear_wheels(tmp_path):
     rate = np.diff(np.asarray(run.road.elevation), axis=0) / DT
     np.testing.assert_allclose(np.asarray(run.road.elevation_rate[:-1]), rate, atol=1e-9)
     assert run.road.wheel_names == FULL_WHEELS and run.units == ("m/s^2",)
-    np.testing.assert_allclose(np.asarray(run.measured[:, 0]),
-                               np.array([float(r[3]) for r in rows]) * 9.80665, rtol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(run.measured[:, 0]), np.array([float(r[3]) for r in rows]) * 9.80665, rtol=1e-15
+    )
 
     # a profile road needs a speed, and a full car its wheelbase
     for key, missing in (("speed", "'speed'"), ("wheelbase", "'wheelbase'")):
@@ -282,18 +345,34 @@ def test_unit_conversions_follow_the_documented_table(tmp_path):
     rng = np.random.default_rng(2)
     raw = rng.normal(size=(N, 5))
     ts_ms = 10.0 * np.arange(N)  # 10 ms steps
-    header = ["time", "road_1", "road_2", "roll_acceleration", "tyre_load_2",
-              "suspension_deflection_1"]
-    meta = {"layout": "roll_half_car", "road_input": "wheels",
-            "units": {"time": "ms", "road_1": "cm", "road_2": "m", "roll_acceleration": "deg/s²",
-                      "tyre_load_2": "kN", "suspension_deflection_1": "mm"}}
+    header = [
+        "time",
+        "road_1",
+        "road_2",
+        "roll_acceleration",
+        "tyre_load_2",
+        "suspension_deflection_1",
+    ]
+    meta = {
+        "layout": "roll_half_car",
+        "road_input": "wheels",
+        "units": {
+            "time": "ms",
+            "road_1": "cm",
+            "road_2": "m",
+            "roll_acceleration": "deg/s²",
+            "tyre_load_2": "kN",
+            "suspension_deflection_1": "mm",
+        },
+    }
     rows = [[repr(float(x)) for x in row] for row in np.column_stack([ts_ms, raw])]
     [run] = load_ride_data(_write_table(tmp_path, "units", header, rows, meta))
     np.testing.assert_allclose(np.asarray(run.ts), ts_ms * 1e-3, rtol=1e-15)
     np.testing.assert_allclose(np.asarray(run.road.elevation[:, 0]), raw[:, 0] / 100, rtol=1e-15)
     np.testing.assert_array_equal(np.asarray(run.road.elevation[:, 1]), raw[:, 1])
-    np.testing.assert_allclose(np.asarray(run.measured),
-                               raw[:, 2:] * np.array([math.pi / 180, 1e3, 1e-3]), rtol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(run.measured), raw[:, 2:] * np.array([math.pi / 180, 1e3, 1e-3]), rtol=1e-15
+    )
     assert run.units == ("rad/s^2", "N", "m")
     assert run.road.wheel_names == ("right", "left")
     assert RIDE_DATA_UNITS["acceleration"]["g"] == 9.80665
@@ -320,8 +399,11 @@ def test_cell_errors_name_file_column_and_row(tmp_path):
         rows[data_row][column] = text
         path = _write_table(tmp_path, f"cell{i}", QUARTER_HEADER, rows, QUARTER_META)
         line = data_row + 2  # header is line 1
-        error = _expect_error(tmp_path, path, [f"cell{i}.csv", f"row {line}",
-                                               f"column {QUARTER_HEADER[column]!r}", what])
+        error = _expect_error(
+            tmp_path,
+            path,
+            [f"cell{i}.csv", f"row {line}", f"column {QUARTER_HEADER[column]!r}", what],
+        )
         assert (error.row, error.column) == (line, QUARTER_HEADER[column])
 
 
@@ -351,8 +433,11 @@ def test_ragged_rows_and_unequal_lengths(tmp_path):
     arrays["tyre_load"] = arrays["tyre_load"][:-3]
     np.savez(tmp_path / "short.npz", **arrays)
     (tmp_path / "short.json").write_text(json.dumps(QUARTER_META))
-    error = _expect_error(tmp_path, tmp_path / "short.npz",
-                          ["short.npz", "'tyre_load'", f"{N - 3} samples", f"has {N}"])
+    error = _expect_error(
+        tmp_path,
+        tmp_path / "short.npz",
+        ["short.npz", "'tyre_load'", f"{N - 3} samples", f"has {N}"],
+    )
     assert error.row == N - 3 and error.column == "tyre_load"
     arrays = {c: table[:, j] for j, c in enumerate(QUARTER_HEADER)}
     arrays["road"] = np.where(np.arange(N) == 33, np.inf, arrays["road"])
@@ -363,39 +448,75 @@ def test_ragged_rows_and_unequal_lengths(tmp_path):
 def test_unknown_channels_and_road_columns_that_do_not_fit_the_layout(tmp_path):
     header = ["time", "road", "sprung_accel", "tyre_load"]
     path = _quarter_file(tmp_path, "typo", header=header)
-    error = _expect_error(tmp_path, path, ["typo.csv", "row 1", "'sprung_accel'",
-                                           "unknown channel", "sprung_acceleration, "
-                                           "suspension_deflection, tyre_load"])
+    error = _expect_error(
+        tmp_path,
+        path,
+        [
+            "typo.csv",
+            "row 1",
+            "'sprung_accel'",
+            "unknown channel",
+            "sprung_acceleration, suspension_deflection, tyre_load",
+        ],
+    )
     assert error.row == 1
     header = ["time", "road_1", "sprung_acceleration", "tyre_load"]
-    _expect_error(tmp_path, _quarter_file(tmp_path, "wrong_road", header=header),
-                  ["wrong_road.csv", "'road_1'", "roll_half_car", "quarter_car"])
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "wrong_road", header=header),
+        ["wrong_road.csv", "'road_1'", "roll_half_car", "quarter_car"],
+    )
     meta = dict(QUARTER_META, layout="full_car")
-    _expect_error(tmp_path, _quarter_file(tmp_path, "layout", meta=meta),
-                  ["layout.csv", "'road'", "road_FL, road_FR, road_RL, road_RR"])
-    meta = {"layout": "full_car", "road_input": "wheels",
-            "units": {c: u for c, u in ride_data_columns("full_car").items()
-                      if c in ("time", "road_FL", "road_FR", "road_RL", "heave_acceleration")}}
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "layout", meta=meta),
+        ["layout.csv", "'road'", "road_FL, road_FR, road_RL, road_RR"],
+    )
+    meta = {
+        "layout": "full_car",
+        "road_input": "wheels",
+        "units": {
+            c: u
+            for c, u in ride_data_columns("full_car").items()
+            if c in ("time", "road_FL", "road_FR", "road_RL", "heave_acceleration")
+        },
+    }
     table = np.column_stack([DT * np.arange(N), np.zeros((N, 4))])
-    path = _write_table(tmp_path, "three", ["time", "road_FL", "road_FR", "road_RL",
-                                            "heave_acceleration"], _table_rows(table), meta)
+    path = _write_table(
+        tmp_path,
+        "three",
+        ["time", "road_FL", "road_FR", "road_RL", "heave_acceleration"],
+        _table_rows(table),
+        meta,
+    )
     _expect_error(tmp_path, path, ["three.csv", "missing road column", "'road_RR'"])
-    _expect_error(tmp_path, _quarter_file(tmp_path, "order", header=["road", "time",
-                                          "sprung_acceleration", "tyre_load"]),
-                  ["order.csv", "row 1", "first column must be 'time'"])
+    _expect_error(
+        tmp_path,
+        _quarter_file(
+            tmp_path, "order", header=["road", "time", "sprung_acceleration", "tyre_load"]
+        ),
+        ["order.csv", "row 1", "first column must be 'time'"],
+    )
     meta = {"layout": "quarter_car", "road_input": "wheels", "units": {"time": "s", "road": "m"}}
     table = np.column_stack([DT * np.arange(N), np.zeros(N)])
     path = _write_table(tmp_path, "none", ["time", "road"], _table_rows(table), meta)
     _expect_error(tmp_path, path, ["none.csv", "no measured channel"])
-    path = _write_table(tmp_path, "twice", ["time", "road", "tyre_load", "tyre_load"],
-                        _table_rows(_quarter_table()), QUARTER_META)
+    path = _write_table(
+        tmp_path,
+        "twice",
+        ["time", "road", "tyre_load", "tyre_load"],
+        _table_rows(_quarter_table()),
+        QUARTER_META,
+    )
     _expect_error(tmp_path, path, ["twice.csv", "row 1", "'tyre_load'", "twice"])
 
 
 def test_units_must_fit_the_channel(tmp_path):
-    for stem, unit, part in (("bad_unit", "m/s", "'m/s' is not a unit of acceleration"),
-                             ("alias", "m/sec^2", "accepted: 'm/s^2'"),
-                             ("kind", "N", "not a unit of acceleration")):
+    for stem, unit, part in (
+        ("bad_unit", "m/s", "'m/s' is not a unit of acceleration"),
+        ("alias", "m/sec^2", "accepted: 'm/s^2'"),
+        ("kind", "N", "not a unit of acceleration"),
+    ):
         meta = json.loads(json.dumps(QUARTER_META))
         meta["units"]["sprung_acceleration"] = unit
         path = _quarter_file(tmp_path, stem, meta=meta)
@@ -403,12 +524,18 @@ def test_units_must_fit_the_channel(tmp_path):
         assert error.column == "sprung_acceleration" and error.path.endswith(f"{stem}.json")
     meta = json.loads(json.dumps(QUARTER_META))
     del meta["units"]["tyre_load"]
-    _expect_error(tmp_path, _quarter_file(tmp_path, "no_unit", meta=meta),
-                  ["no_unit.json", "'tyre_load'", "missing unit", "in N"])
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "no_unit", meta=meta),
+        ["no_unit.json", "'tyre_load'", "missing unit", "in N"],
+    )
     meta = json.loads(json.dumps(QUARTER_META))
     meta["units"]["heave_acceleration"] = "m/s^2"
-    _expect_error(tmp_path, _quarter_file(tmp_path, "extra_unit", meta=meta),
-                  ["extra_unit.json", "'heave_acceleration'", "does not have"])
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "extra_unit", meta=meta),
+        ["extra_unit.json", "'heave_acceleration'", "does not have"],
+    )
     # every documented alias of an SI unit is accepted, unchanged in value
     for alias in ("m/s²", "m s-2", "m/s2"):
         meta = json.loads(json.dumps(QUARTER_META))
@@ -424,18 +551,33 @@ def test_sidecar_problems(tmp_path):
     _expect_error(tmp_path, path, ["lonely.csv", "no sidecar", "lonely.json"])
     for key in ("layout", "road_input", "units"):
         meta = {k: v for k, v in QUARTER_META.items() if k != key}
-        _expect_error(tmp_path, _quarter_file(tmp_path, "keys", meta=meta),
-                      ["keys.json", "missing required key", repr(key)])
-    _expect_error(tmp_path, _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META, speeed=3)),
-                  ["keys.json", "unknown key", "'speeed'"])
-    _expect_error(tmp_path, _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META,
-                                                                      layout="bicycle")),
-                  ["keys.json", "'bicycle'", "full_car"])
-    _expect_error(tmp_path, _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META, speed=-2)),
-                  ["keys.json", "'speed' must be a positive number"])
-    _expect_error(tmp_path, _quarter_file(tmp_path, "keys", meta=dict(
-        QUARTER_META, sensors={"heave_acceleration": {}})), ["keys.json", "'heave_acceleration'",
-                                                             "'sensors'"])
+        _expect_error(
+            tmp_path,
+            _quarter_file(tmp_path, "keys", meta=meta),
+            ["keys.json", "missing required key", repr(key)],
+        )
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META, speeed=3)),
+        ["keys.json", "unknown key", "'speeed'"],
+    )
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META, layout="bicycle")),
+        ["keys.json", "'bicycle'", "full_car"],
+    )
+    _expect_error(
+        tmp_path,
+        _quarter_file(tmp_path, "keys", meta=dict(QUARTER_META, speed=-2)),
+        ["keys.json", "'speed' must be a positive number"],
+    )
+    _expect_error(
+        tmp_path,
+        _quarter_file(
+            tmp_path, "keys", meta=dict(QUARTER_META, sensors={"heave_acceleration": {}})
+        ),
+        ["keys.json", "'heave_acceleration'", "'sensors'"],
+    )
     (tmp_path / "keys.json").write_text("{not json")
     _expect_error(tmp_path, path.with_name("keys.csv"), ["keys.json", "not valid JSON"])
 
@@ -464,8 +606,11 @@ def test_a_dropped_sample_is_reported_at_the_row_after_the_gap(tmp_path):
     table = np.delete(_quarter_table(n=1200), 998, axis=0)
     table[:, 0] = np.delete(DT * np.arange(1200), 998)
     path = _quarter_file(tmp_path, "gap", table=table)
-    error = _expect_error(tmp_path, path, ["gap.csv", "row 1000", "'time'", "not uniform",
-                                           "is 0.02 s", "median step 0.01 s"])
+    error = _expect_error(
+        tmp_path,
+        path,
+        ["gap.csv", "row 1000", "'time'", "not uniform", "is 0.02 s", "median step 0.01 s"],
+    )
     assert (error.row, error.column) == (1000, "time") and "np." not in str(error)
     arrays = {c: table[:, j] for j, c in enumerate(QUARTER_HEADER)}
     np.savez(tmp_path / "gap_npz.npz", **arrays)
@@ -482,8 +627,9 @@ def test_a_dropped_sample_is_reported_at_the_row_after_the_gap(tmp_path):
 def test_messages_show_plain_numbers_and_missing_paths(tmp_path):
     table = _quarter_table()
     table[50, 0] = table[49, 0]
-    error = _expect_error(tmp_path, _quarter_file(tmp_path, "repeat", table=table),
-                          ["0.49 s follows 0.49 s"])
+    error = _expect_error(
+        tmp_path, _quarter_file(tmp_path, "repeat", table=table), ["0.49 s follows 0.49 s"]
+    )
     assert "np." not in str(error)
     path = _quarter_file(tmp_path, "run")
     error = _expect_error(tmp_path, path, ["at 0.5 s"], resample=np.float64(0.5))
@@ -517,17 +663,27 @@ def test_save_refuses_to_overwrite_and_leaves_no_temporary_files(tmp_path):
     save_ride_data(tmp_path / "r.csv", _full_run(seed=9), overwrite=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.csv", "r.csv", "r.json"]
     [loaded] = load_ride_data(tmp_path / "r.csv")
-    np.testing.assert_array_equal(np.asarray(loaded.measured),
-                                  np.asarray(_full_run(seed=9).measured))
+    np.testing.assert_array_equal(
+        np.asarray(loaded.measured), np.asarray(_full_run(seed=9).measured)
+    )
 
     # a run the loader would reject is refused before anything is written
-    bad = RideRun(road=run.road, measured=run.measured,
-                  channels=("heave_acceleration", "pitch_acceleration", "yaw_rate", "tyre_load_FR"),
-                  units=run.units, name="bad")
+    bad = RideRun(
+        road=run.road,
+        measured=run.measured,
+        channels=("heave_acceleration", "pitch_acceleration", "yaw_rate", "tyre_load_FR"),
+        units=run.units,
+        name="bad",
+    )
     with pytest.raises(RideDataError, match="yaw_rate"):
         save_ride_data(tmp_path / "bad.csv", bad)
-    wrong_unit = RideRun(road=run.road, measured=run.measured, channels=run.channels,
-                         units=("m/s^2", "m/s^2", "m", "N"), name="unit")
+    wrong_unit = RideRun(
+        road=run.road,
+        measured=run.measured,
+        channels=run.channels,
+        units=("m/s^2", "m/s^2", "m", "N"),
+        name="unit",
+    )
     with pytest.raises(RideDataError, match="pitch_acceleration"):
         save_ride_data(tmp_path / "unit.csv", wrong_unit)
     with pytest.raises(ValueError, match=r"\.csv or \.npz"):
@@ -565,9 +721,12 @@ def test_mdf_with_channel_map(tmp_path):
     mdf.append(signals)
     mdf.save(tmp_path / "log.mf4")
     mdf.close()
-    meta = {"layout": "quarter_car", "road_input": "wheels",
-            "channel_map": {"WheelZ": "road", "AccZ_body": "sprung_acceleration"},
-            "units": {"road": "mm"}}  # the acceleration takes the logger's own unit, g
+    meta = {
+        "layout": "quarter_car",
+        "road_input": "wheels",
+        "channel_map": {"WheelZ": "road", "AccZ_body": "sprung_acceleration"},
+        "units": {"road": "mm"},
+    }  # the acceleration takes the logger's own unit, g
     (tmp_path / "log.json").write_text(json.dumps(meta))
     before = _hashes(tmp_path)
     [run] = load_ride_data(tmp_path / "log.mf4")

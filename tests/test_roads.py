@@ -226,8 +226,16 @@ def test_event_shapes_against_formulas():
     np.testing.assert_allclose(np.asarray(half_sine.event_distances), [1.0, 1.5])
     assert half_sine.n_tracks == 1
 
-    trapezoid = bump(0.04, 0.8, shape="trapezoid", ramp_length=0.2, start=1.0,
-                     road_length=3.0, spacing=spacing, tracks="right")
+    trapezoid = bump(
+        0.04,
+        0.8,
+        shape="trapezoid",
+        ramp_length=0.2,
+        start=1.0,
+        road_length=3.0,
+        spacing=spacing,
+        tracks="right",
+    )
     expected = 0.04 * np.interp(x, [1.0, 1.2, 1.6, 1.8], [0.0, 1.0, 1.0, 0.0])
     np.testing.assert_allclose(np.asarray(trapezoid.elevation[:, 1]), expected, atol=1e-14)
     np.testing.assert_array_equal(np.asarray(trapezoid.elevation[:, 0]), 0.0)
@@ -247,9 +255,7 @@ def test_event_shapes_against_formulas():
 
     cosine = cosine_bump(0.03, 0.6, start=1.0, road_length=3.0, spacing=spacing)
     s = x - 1.0
-    expected = np.where(
-        (s >= 0) & (s <= 0.6), 0.015 * (1 - np.cos(2 * np.pi * s / 0.6)), 0.0
-    )
+    expected = np.where((s >= 0) & (s <= 0.6), 0.015 * (1 - np.cos(2 * np.pi * s / 0.6)), 0.0)
     np.testing.assert_allclose(np.asarray(cosine.elevation[:, 0]), expected, atol=1e-15)
 
     # default road: lead-out as long as the lead-in
@@ -424,8 +430,9 @@ def test_profile_and_wheel_input_errors():
     with pytest.raises(ValueError, match="finite"):
         RoadProfile(0.0, 0.1, np.full((10, 1), np.nan))
     road = RoadProfile(0.0, 0.1, np.linspace(0, 1, 11))
-    np.testing.assert_allclose(np.asarray(road.elevation_at(np.array([-5.0, 0.25, 9.0]))),
-                               [[0.0], [0.25], [1.0]])
+    np.testing.assert_allclose(
+        np.asarray(road.elevation_at(np.array([-5.0, 0.25, 9.0]))), [[0.0], [0.25], [1.0]]
+    )
     with pytest.raises(ValueError, match="layout"):
         wheel_inputs(road, 10.0, layout="bicycle")
     with pytest.raises(ValueError, match="wheelbase"):
@@ -453,8 +460,9 @@ def test_load_profile_formats_and_resampling(tmp_path):
     np.testing.assert_allclose(np.asarray(road.elevation[:, 0]), [z for _, z in rows])
     np.testing.assert_allclose(float(road.spacing), 0.1)
     spaces = _write(tmp_path, "p.txt", "# comment\n" + "".join(f"{d}  \t{z}\n" for d, z in rows))
-    np.testing.assert_allclose(np.asarray(load_profile(spaces).elevation[:, 0]),
-                               [z for _, z in rows])
+    np.testing.assert_allclose(
+        np.asarray(load_profile(spaces).elevation[:, 0]), [z for _, z in rows]
+    )
 
     # irregular distances resampled onto a uniform grid by linear interpolation
     rng = np.random.default_rng(8)

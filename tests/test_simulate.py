@@ -68,8 +68,9 @@ def test_exact_path_matches_an_independent_dop853_solution():
     assert np.max(np.abs(res.states - ref) / scale) < 1e-8
     # Named outputs: suspension deflection z_u − z_s and the dynamic tyre load.
     np.testing.assert_allclose(res["suspension_deflection"], ref[:, 1] - ref[:, 0], atol=1e-12)
-    load = QC["k_t"] * (z - ref[:, 1]) + QC["b_t"] * (np.asarray(road.elevation_rate[:, 0])
-                                                      - ref[:, 3])
+    load = QC["k_t"] * (z - ref[:, 1]) + QC["b_t"] * (
+        np.asarray(road.elevation_rate[:, 0]) - ref[:, 3]
+    )
     np.testing.assert_allclose(res["tyre_load"], load, rtol=1e-7, atol=1e-6)
     assert bool(res.success)
 
@@ -78,8 +79,9 @@ def test_diffrax_path_agrees_with_the_exact_path():
     road, _, _ = random_road(n=101)
     car = bgjax.QuarterCar(**QC)
     exact = simulate(car, road, method="exact")
-    adaptive = simulate(car, road, method="diffrax", solver=diffrax.Dopri8(), rtol=1e-11,
-                        atol=1e-13)
+    adaptive = simulate(
+        car, road, method="diffrax", solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-13
+    )
     scale = np.max(np.abs(exact.outputs), axis=0)
     assert np.max(np.abs(adaptive.outputs - exact.outputs) / scale) < 1e-8
     assoc = simulate(car, road, scan="associative")
@@ -126,8 +128,11 @@ def test_road_and_model_must_match():
 
 
 def test_gradient_through_the_simulation_matches_finite_differences():
-    road = wheel_inputs(cosine_bump(0.05, 2.0, start=1.0, road_length=12.0, spacing=0.02),
-                        10.0, layout="quarter_car")
+    road = wheel_inputs(
+        cosine_bump(0.05, 2.0, start=1.0, road_length=12.0, spacing=0.02),
+        10.0,
+        layout="quarter_car",
+    )
 
     def rms_acc(b_s, method):
         car = bgjax.QuarterCar(**dict(QC, b_s=b_s))
@@ -163,8 +168,9 @@ def test_output_selection():
     # fuse the products differently (it does here at its default optimisation level, above the
     # suite's level 0), so the last bits can differ. Equal to a few ulps of the channel's scale.
     tyre_load = np.asarray(full["tyre_load"])
-    np.testing.assert_allclose(some["tyre_load"], tyre_load, rtol=1e-13,
-                               atol=1e-13 * np.max(np.abs(tyre_load)))
+    np.testing.assert_allclose(
+        some["tyre_load"], tyre_load, rtol=1e-13, atol=1e-13 * np.max(np.abs(tyre_load))
+    )
     with pytest.raises(ValueError, match="unknown output channels"):
         simulate(car, road, outputs=["roll_rate"])
 
@@ -210,8 +216,9 @@ def test_gradient_with_respect_to_every_parameter_matches_finite_differences(
 
 
 def test_checkpointing_gives_the_same_gradient_and_rejects_bad_segments():
-    road = wheel_inputs(cosine_bump(0.05, 2.0, start=1.0, road_length=6.0, spacing=0.02),
-                        10.0, layout="quarter_car")
+    road = wheel_inputs(
+        cosine_bump(0.05, 2.0, start=1.0, road_length=6.0, spacing=0.02), 10.0, layout="quarter_car"
+    )
 
     @jax.jit
     def gradients(k_s):

@@ -68,8 +68,14 @@ def test_failed_members_are_nan_and_flagged():
         return bgjax.QuarterCar(**dict(QC, k_s=p["k_s"], b_s=p["b_s"], k_t=p["k_t"]))
 
     params = dict(stiff, k_t=np.array([1.8e5, 1.8e12]))  # the second needs tiny steps
-    res = bgjax.sweep(build_tyre, params, roads()[:1], [10.0], layout="quarter_car",
-                      simulate_options=dict(method="diffrax", max_steps=10000))
+    res = bgjax.sweep(
+        build_tyre,
+        params,
+        roads()[:1],
+        [10.0],
+        layout="quarter_car",
+        simulate_options=dict(method="diffrax", max_steps=10000),
+    )
     np.testing.assert_array_equal(res.success[:, 0, 0], [True, False])
     assert np.isfinite(res.metrics["comfort_wk"][0, 0, 0])
     assert np.isnan(res.metrics["comfort_wk"][1, 0, 0])
@@ -86,14 +92,20 @@ def test_an_invalid_parameter_set_fails_alone(result):
     for name, values in result.metrics.items():
         np.testing.assert_allclose(res.metrics[name][[0, 2]], values, rtol=1e-12)
     with pytest.raises(ValueError, match="k_s must be positive"):
-        bgjax.sweep(build, {"k_s": np.array([-1.0]), "b_s": np.array([1.0])}, roads(),
-                    SPEEDS, layout="quarter_car")
+        bgjax.sweep(
+            build,
+            {"k_s": np.array([-1.0]), "b_s": np.array([1.0])},
+            roads(),
+            SPEEDS,
+            layout="quarter_car",
+        )
 
 
 def test_bad_sweep_input():
     with pytest.raises(ValueError, match="same leading"):
-        bgjax.sweep(build, {"k_s": np.ones(2), "b_s": np.ones(3)}, roads(), SPEEDS,
-                    layout="quarter_car")
+        bgjax.sweep(
+            build, {"k_s": np.ones(2), "b_s": np.ones(3)}, roads(), SPEEDS, layout="quarter_car"
+        )
     short = bgjax.iso8608_profile(jax.random.key(0), length=20.0, spacing=0.1, road_class="C")
     with pytest.raises(ValueError, match="equal grids"):
         bgjax.sweep(build, PARAMS, [roads()[0], short], SPEEDS, layout="quarter_car")

@@ -32,13 +32,15 @@ def test_classical_covariance_is_that_of_linear_least_squares():
     r = x @ beta_hat - y
     s2 = res[0] / (400 - 3)
     want = s2 * np.linalg.inv(x.T @ x)
-    got = covariance(x, r, beta_hat, [(400, 1, False)], method="classical", n_nuisance=0,
-                     threshold=1e-9)
+    got = covariance(
+        x, r, beta_hat, [(400, 1, False)], method="classical", n_nuisance=0, threshold=1e-9
+    )
     np.testing.assert_allclose(got.matrix, want, rtol=1e-10)
     np.testing.assert_allclose(got.std, np.sqrt(np.diag(want)), rtol=1e-10)
     # Nuisance parameters eliminated before (e.g. initial states) cost degrees of freedom.
-    fewer = covariance(x, r, beta_hat, [(400, 1, False)], method="classical", n_nuisance=7,
-                       threshold=1e-9)
+    fewer = covariance(
+        x, r, beta_hat, [(400, 1, False)], method="classical", n_nuisance=7, threshold=1e-9
+    )
     np.testing.assert_allclose(fewer.matrix, want * 397 / 390, rtol=1e-10)
 
 
@@ -82,8 +84,7 @@ def test_andrews_bandwidth_of_an_ar1_score():
     g = ar1(rng, 20000, 0.6)[:, None]
     rho = 0.6
     alpha = 4 * rho**2 / ((1 - rho) ** 2 * (1 + rho) ** 2)
-    assert newey_west_bandwidth(g) == pytest.approx(1.1447 * (alpha * 20000) ** (1 / 3),
-                                                     rel=0.05)
+    assert newey_west_bandwidth(g) == pytest.approx(1.1447 * (alpha * 20000) ** (1 / 3), rel=0.05)
 
 
 def test_hac_intervals_cover_under_autocorrelated_errors_where_classical_ones_do_not():
@@ -95,8 +96,9 @@ def test_hac_intervals_cover_under_autocorrelated_errors_where_classical_ones_do
         x, beta, y = regression(rng, 800, 0.8)
         beta_hat = np.linalg.lstsq(x, y, rcond=None)[0]
         r = x @ beta_hat - y
-        hac = covariance(x, r, beta_hat, [(800, 1, False)], method="hac", n_nuisance=0,
-                         threshold=1e-9)
+        hac = covariance(
+            x, r, beta_hat, [(800, 1, False)], method="hac", n_nuisance=0, threshold=1e-9
+        )
         hits_hac.append(np.abs(beta_hat - beta) <= 1.96 * hac.std)
         hits_classical.append(np.abs(beta_hat - beta) <= 1.96 * hac.classical_std)
     cover_hac = np.mean(hits_hac, axis=0)
@@ -113,8 +115,9 @@ def test_frequency_domain_blocks_use_one_score_per_bin():
     jac = rng.normal(size=(2 * n_bins * n_ch, p))
     res = rng.normal(size=2 * n_bins * n_ch)
     est = np.ones(p)
-    got = covariance(jac, res, est, [(2 * n_bins * n_ch, n_ch, True)], method="hac",
-                     n_nuisance=0, threshold=1e-9)
+    got = covariance(
+        jac, res, est, [(2 * n_bins * n_ch, n_ch, True)], method="hac", n_nuisance=0, threshold=1e-9
+    )
     g = (jac * res[:, None]).reshape(2, n_bins, n_ch, p).sum(axis=(0, 2))
     bread = np.linalg.inv(jac.T @ jac)
     want = bread @ (g.T @ g) @ bread * (res.size / (res.size - p))
@@ -126,13 +129,27 @@ def test_a_direction_the_data_cannot_see_has_infinite_errors():
     rng = np.random.default_rng(5)
     x = rng.normal(size=(100, 2))
     jac = np.stack([x[:, 0], x[:, 1], x[:, 1] * 2.0], axis=1)  # third column = 2 × second
-    got = covariance(jac, rng.normal(size=100), np.ones(3), [(100, 1, False)], method="hac",
-                     n_nuisance=0, threshold=1e-6)
+    got = covariance(
+        jac,
+        rng.normal(size=100),
+        np.ones(3),
+        [(100, 1, False)],
+        method="hac",
+        n_nuisance=0,
+        threshold=1e-6,
+    )
     assert got.weak.sum() == 1
     assert np.isfinite(got.std[0]) and np.all(np.isinf(got.std[1:]))
     with pytest.raises(ValueError, match="'hac' or 'classical'"):
-        covariance(jac, np.zeros(100), np.ones(3), [(100, 1, False)], method="white",
-                   n_nuisance=0, threshold=1e-6)
+        covariance(
+            jac,
+            np.zeros(100),
+            np.ones(3),
+            [(100, 1, False)],
+            method="white",
+            n_nuisance=0,
+            threshold=1e-6,
+        )
 
 
 def test_whiteness_against_a_direct_ljung_box():

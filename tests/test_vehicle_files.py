@@ -23,21 +23,26 @@ from bgjax.cli import main
 def _mixed_full_car():
     """Every corner module a full car takes, geometry with an explicit Newton guess included."""
     dw = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.30414, rho4=-1.7359)
-    front = bgjax.DoubleWishboneSuspension(dw, J=(0.40, 0.20), L=(0.62, 0.40), E=(0.35, -0.1),
-                                           R_z=-0.1)
-    front_right = dataclasses.replace(front, guess=front.geometry.default_guess(
-        front.J, front.E, front.R_z))
-    rear = bgjax.SwingAxleSuspension(bgjax.SwingAxle(r1=0.25, r2=0.2, r4=0.4), L=(0.55, 0.35),
-                                     E=(0.35, -0.1), G_z=-0.08)
-    return dataclasses.replace(bgjax.example_full_car(),
-                               suspensions=(front, front_right, rear, rear))
+    front = bgjax.DoubleWishboneSuspension(
+        dw, J=(0.40, 0.20), L=(0.62, 0.40), E=(0.35, -0.1), R_z=-0.1
+    )
+    front_right = dataclasses.replace(
+        front, guess=front.geometry.default_guess(front.J, front.E, front.R_z)
+    )
+    rear = bgjax.SwingAxleSuspension(
+        bgjax.SwingAxle(r1=0.25, r2=0.2, r4=0.4), L=(0.55, 0.35), E=(0.35, -0.1), G_z=-0.08
+    )
+    return dataclasses.replace(
+        bgjax.example_full_car(), suspensions=(front, front_right, rear, rear)
+    )
 
 
 def _arm_full_car():
     arm = bgjax.SwingArmSuspension(alpha=1.25, l=0.42, l_m=0.31, l_s=0.52, l_i=0.21)
     return dataclasses.replace(
         bgjax.example_full_car(),
-        suspensions=(arm, arm, bgjax.DirectSuspension(0.7), bgjax.DirectSuspension(0.7)))
+        suspensions=(arm, arm, bgjax.DirectSuspension(0.7), bgjax.DirectSuspension(0.7)),
+    )
 
 
 VEHICLES = {
@@ -49,8 +54,7 @@ VEHICLES = {
     "full-mixed": _mixed_full_car,
     "full-swing-arm-direct": _arm_full_car,
     "nonlinear-half": bgjax.example_nonlinear_half_car,
-    "nonlinear-half-moon": lambda: dataclasses.replace(bgjax.example_nonlinear_half_car(),
-                                                       g=1.625),
+    "nonlinear-half-moon": lambda: dataclasses.replace(bgjax.example_nonlinear_half_car(), g=1.625),
 }
 
 
@@ -123,10 +127,12 @@ def test_a_scalar_sets_every_corner_and_defaults_may_be_left_out(tmp_path):
 
 # Subnormals left out: XLA's CPU comparisons flush them to zero, so the models refuse them as
 # "not positive" (as they should: no car has a 1e-320 kg wheel).
-_POSITIVE = st.floats(min_value=0.0, exclude_min=True, allow_infinity=False, allow_nan=False,
-                      allow_subnormal=False)
-_NON_NEGATIVE = st.floats(min_value=0.0, allow_infinity=False, allow_nan=False,
-                          allow_subnormal=False)
+_POSITIVE = st.floats(
+    min_value=0.0, exclude_min=True, allow_infinity=False, allow_nan=False, allow_subnormal=False
+)
+_NON_NEGATIVE = st.floats(
+    min_value=0.0, allow_infinity=False, allow_nan=False, allow_subnormal=False
+)
 
 
 def _draws(cls):
@@ -141,8 +147,11 @@ def _draws(cls):
 
 
 @settings(max_examples=40, deadline=None)
-@given(quarter=_draws(bgjax.QuarterCar), full=_draws(bgjax.FullCar),
-       alpha=st.floats(min_value=0.01, max_value=3.13))
+@given(
+    quarter=_draws(bgjax.QuarterCar),
+    full=_draws(bgjax.FullCar),
+    alpha=st.floats(min_value=0.01, max_value=3.13),
+)
 def test_random_values_round_trip_exactly(tmp_path_factory, quarter, full, alpha):
     """Any float the models accept, tiny or huge, reads back bit for bit."""
     folder = tmp_path_factory.mktemp("random")
@@ -177,8 +186,9 @@ def _refused(vehicle, path, value) -> bool:
     return False
 
 
-@pytest.mark.parametrize("name", ["quarter", "half", "full-mixed", "full-swing-arm-direct",
-                                  "nonlinear-half"])
+@pytest.mark.parametrize(
+    "name", ["quarter", "half", "full-mixed", "full-swing-arm-direct", "nonlinear-half"]
+)
 def test_the_files_checks_are_the_models_checks(name):
     """A value the file format refuses as not positive (not non-negative), the model refuses
     too; and zero, where the format allows it, the model accepts."""
@@ -254,46 +264,85 @@ CASES = [
     (*_set("k_s", value=[3e4, 3e4, "x", 2.6e4]), "k_s", "must be numbers only"),
     (*_set("k_x", value=1.0), "k_x", "not a parameter of FullCar; its parameters are m_s, I_xx"),
     (*_set("m_s", value=_DELETE), "m_s", "missing; FullCar needs m_s (sprung mass [kg])"),
-    (*_set("m_s", "unit", value="g"), "m_s", "unit 'g' is not the parameter's: values are in "
-     "SI units, here 'kg'"),
+    (
+        *_set("m_s", "unit", value="g"),
+        "m_s",
+        "unit 'g' is not the parameter's: values are in SI units, here 'kg'",
+    ),
     (*_set("m_s", "units", value="kg"), "m_s", "unknown entry key 'units'"),
     (*_set("m_s", "value", value=_DELETE), "m_s", "the entry has no 'value'"),
     (*_set("m_s", "meaning", value=3), "m_s", "'meaning' must be text"),
-    (*_set("suspensions", value={"FL": {}, "FR": {}}), "suspensions",
-     "must map each corner 'FL', 'FR', 'RL', 'RR' to its suspension module, got keys 'FL', 'FR'"),
+    (
+        *_set("suspensions", value={"FL": {}, "FR": {}}),
+        "suspensions",
+        "must map each corner 'FL', 'FR', 'RL', 'RR' to its suspension module, got keys 'FL', 'FR'",
+    ),
     (*_set("suspensions", "FL", "type", value=_DELETE), "suspensions.FL", "missing 'type'"),
-    (*_set("suspensions", "FL", "type", value="McPherson"), "suspensions.FL.type",
-     "unknown module 'McPherson' here; one of DirectSuspension, SwingAxleSuspension"),
-    (*_set("suspensions", "RL", "geometry", "type", value="DoubleWishbone"),
-     "suspensions.RL.geometry.type", "unknown module 'DoubleWishbone' here; one of SwingAxle"),
-    (*_set("suspensions", "RL", "geometry", value=0.4), "suspensions.RL.geometry",
-     'must be an object {"type": ..., ...}'),
-    (*_set("suspensions", "RL", "L", value=[0.55, 0.35, 0.0]), "suspensions.RL.L",
-     "must be a list of 2 numbers (y, z), got [0.55, 0.35, 0.0]"),
-    (*_set("suspensions", "FR", "guess", value=[0.1, 0.2]), "suspensions.FR.guess",
-     "must be a list of 3 numbers (beta5, beta7, beta8)"),
-    (*_set("suspensions", "RR", "geometry", "r4", value=0), "suspensions.RR.geometry.r4",
-     "must be positive, got 0"),
-    (*_set("suspensions", "RR", "geometry", "r9", value=0.1), "suspensions.RR.geometry.r9",
-     "not a parameter of SwingAxle; its parameters are r1, r2, r4"),
-    (*_set("suspensions", "RR", "G_z", value=-0.6), "suspensions.RR",
-     "cannot be assembled at its static pose: swing axle cannot be assembled: the wheel point "
-     "is out of the arm's reach"),
-    (*_set("suspensions", "FL", "geometry", "r5", value=0.05), "suspensions.FL",
-     "cannot be assembled at its static pose: double wishbone cannot be assembled at this "
-     "wheel height"),
-    (*_set("alpha", value=0.0, name="half"), None,
-     "alpha makes the spring-damper axis horizontal"),
-    (*_set("L", value=[0.46, -0.04], name="nonlinear-half"), None,
-     "cannot be assembled at its static pose: swing axle: the damper mount D coincides with "
-     "the chassis point L"),
-    (*_set("geometry", "type", value="DoubleWishbone", name="nonlinear-half"), "geometry.type",
-     "unknown module 'DoubleWishbone' here; one of SwingAxle"),
+    (
+        *_set("suspensions", "FL", "type", value="McPherson"),
+        "suspensions.FL.type",
+        "unknown module 'McPherson' here; one of DirectSuspension, SwingAxleSuspension",
+    ),
+    (
+        *_set("suspensions", "RL", "geometry", "type", value="DoubleWishbone"),
+        "suspensions.RL.geometry.type",
+        "unknown module 'DoubleWishbone' here; one of SwingAxle",
+    ),
+    (
+        *_set("suspensions", "RL", "geometry", value=0.4),
+        "suspensions.RL.geometry",
+        'must be an object {"type": ..., ...}',
+    ),
+    (
+        *_set("suspensions", "RL", "L", value=[0.55, 0.35, 0.0]),
+        "suspensions.RL.L",
+        "must be a list of 2 numbers (y, z), got [0.55, 0.35, 0.0]",
+    ),
+    (
+        *_set("suspensions", "FR", "guess", value=[0.1, 0.2]),
+        "suspensions.FR.guess",
+        "must be a list of 3 numbers (beta5, beta7, beta8)",
+    ),
+    (
+        *_set("suspensions", "RR", "geometry", "r4", value=0),
+        "suspensions.RR.geometry.r4",
+        "must be positive, got 0",
+    ),
+    (
+        *_set("suspensions", "RR", "geometry", "r9", value=0.1),
+        "suspensions.RR.geometry.r9",
+        "not a parameter of SwingAxle; its parameters are r1, r2, r4",
+    ),
+    (
+        *_set("suspensions", "RR", "G_z", value=-0.6),
+        "suspensions.RR",
+        "cannot be assembled at its static pose: swing axle cannot be assembled: the wheel point "
+        "is out of the arm's reach",
+    ),
+    (
+        *_set("suspensions", "FL", "geometry", "r5", value=0.05),
+        "suspensions.FL",
+        "cannot be assembled at its static pose: double wishbone cannot be assembled at this "
+        "wheel height",
+    ),
+    (*_set("alpha", value=0.0, name="half"), None, "alpha makes the spring-damper axis horizontal"),
+    (
+        *_set("L", value=[0.46, -0.04], name="nonlinear-half"),
+        None,
+        "cannot be assembled at its static pose: swing axle: the damper mount D coincides with "
+        "the chassis point L",
+    ),
+    (
+        *_set("geometry", "type", value="DoubleWishbone", name="nonlinear-half"),
+        "geometry.type",
+        "unknown module 'DoubleWishbone' here; one of SwingAxle",
+    ),
 ]
 
 
-@pytest.mark.parametrize("name, change, key, words", CASES,
-                         ids=[f"{c[0]}:{c[1].__name__}" for c in CASES])
+@pytest.mark.parametrize(
+    "name, change, key, words", CASES, ids=[f"{c[0]}:{c[1].__name__}" for c in CASES]
+)
 def test_a_fault_names_the_file_and_the_key(tmp_path, name, change, key, words):
     path = tmp_path / "car.json"
     path.write_text(json.dumps(change(_record(name))), encoding="utf-8")
@@ -326,17 +375,33 @@ def test_faults_of_the_file_as_a_whole(tmp_path):
         (write("car.json", good[:-5]), None, "not valid JSON: "),
         (write("car.toml", "model = \n"), None, "not valid TOML: "),
         (write("list.json", "[1, 2]"), None, 'one object {"model": ..., "parameters": {...}}'),
-        (write("top.json", good.replace('"model"', '"vehicle": 1, "model"')), "vehicle",
-         "unknown key; the keys of a vehicle file are 'format_version', 'model'"),
-        (write("version.json", good.replace('"format_version": 1', '"format_version": 2')),
-         "format_version", "format version 2 is not supported (this is 1)"),
-        (write("model.json", good.replace('"QuarterCar"', '"Bicycle"')), "model",
-         "unknown model 'Bicycle'; one of 'QuarterCar', 'HalfCar', 'FullCar', 'NonlinearHalfCar'"),
+        (
+            write("top.json", good.replace('"model"', '"vehicle": 1, "model"')),
+            "vehicle",
+            "unknown key; the keys of a vehicle file are 'format_version', 'model'",
+        ),
+        (
+            write("version.json", good.replace('"format_version": 1', '"format_version": 2')),
+            "format_version",
+            "format version 2 is not supported (this is 1)",
+        ),
+        (
+            write("model.json", good.replace('"QuarterCar"', '"Bicycle"')),
+            "model",
+            "unknown model 'Bicycle'; one of 'QuarterCar', 'HalfCar', 'FullCar', "
+            "'NonlinearHalfCar'",
+        ),
         (write("nomodel.json", json.dumps({"parameters": {}})), "model", "missing"),
-        (write("params.json", json.dumps({"model": "QuarterCar", "parameters": [1]})),
-         "parameters", 'must be an object {"name": value, ...}'),
-        (write("twice.json", good.replace('"m_u"', '"m_s"')), "m_s",
-         "the key appears twice in one object"),
+        (
+            write("params.json", json.dumps({"model": "QuarterCar", "parameters": [1]})),
+            "parameters",
+            'must be an object {"name": value, ...}',
+        ),
+        (
+            write("twice.json", good.replace('"m_u"', '"m_s"')),
+            "m_s",
+            "the key appears twice in one object",
+        ),
     ]
     (tmp_path / "folder.json").mkdir()
     cases.append((tmp_path / "folder.json", None, "not a file"))
@@ -366,8 +431,11 @@ def test_saving_refuses_to_overwrite_and_what_cannot_load(tmp_path):
     # a geometry that cannot be built is refused before anything is written
     car = VEHICLES["full-swing-axle"]()
     car = eqx.tree_at(lambda c: c.suspensions[2].G_z, car, jax.numpy.asarray(-0.6))
-    with pytest.raises(ValueError, match=r"cannot write .*bad.json, key 'suspensions.RL': "
-                                         "cannot be assembled at its static pose"):
+    with pytest.raises(
+        ValueError,
+        match=r"cannot write .*bad.json, key 'suspensions.RL': "
+        "cannot be assembled at its static pose",
+    ):
         bgjax.save_vehicle(tmp_path / "bad.json", car)
     assert sorted(os.listdir(tmp_path)) == ["car.json"]
 
@@ -376,10 +444,14 @@ def test_saving_refuses_to_overwrite_and_what_cannot_load(tmp_path):
 # the template: `bgjax vehicle`
 
 
-TEMPLATES = [("quarter-car", "direct", "quarter"), ("half-car", "direct", "half"),
-             ("full-car", "direct", "full"), ("full-car", "swing-axle", "full-swing-axle"),
-             ("full-car", "double-wishbone", "full-double-wishbone"),
-             ("nonlinear-half-car", "direct", "nonlinear-half")]
+TEMPLATES = [
+    ("quarter-car", "direct", "quarter"),
+    ("half-car", "direct", "half"),
+    ("full-car", "direct", "full"),
+    ("full-car", "swing-axle", "full-swing-axle"),
+    ("full-car", "double-wishbone", "full-double-wishbone"),
+    ("nonlinear-half-car", "direct", "nonlinear-half"),
+]
 
 
 def _entries(cls, node, prefix=""):
@@ -405,8 +477,7 @@ def _entries(cls, node, prefix=""):
 
 
 @pytest.mark.parametrize("model, suspensions, name", TEMPLATES)
-def test_the_template_holds_every_parameter_with_unit_and_meaning(capsys, model, suspensions,
-                                                                   name):
+def test_the_template_holds_every_parameter_with_unit_and_meaning(capsys, model, suspensions, name):
     assert main(["vehicle", "--model", model, "--suspensions", suspensions]) == 0
     text = capsys.readouterr().out
     record = json.loads(text)
@@ -414,8 +485,10 @@ def test_the_template_holds_every_parameter_with_unit_and_meaning(capsys, model,
     assert record["model"] == type(vehicle).__name__ and record["format_version"] == 1
     entries = _entries(type(vehicle), record["parameters"])
     # every numeric parameter of the vehicle has its entry (and `guess`, which may be null)
-    paths = {re.sub(r"suspensions\[(\d)\]", lambda m: f"suspensions.{bgjax.CORNERS[int(m[1])]}",
-                    p) for p in bgjax.parameter_paths(vehicle)}
+    paths = {
+        re.sub(r"suspensions\[(\d)\]", lambda m: f"suspensions.{bgjax.CORNERS[int(m[1])]}", p)
+        for p in bgjax.parameter_paths(vehicle)
+    }
     assert paths <= {key for _, key in entries}
     for (cls, key), entry in entries.items():
         leaf = key.split(".")[-1]
@@ -428,8 +501,7 @@ def test_the_template_holds_every_parameter_with_unit_and_meaning(capsys, model,
 @pytest.mark.parametrize("model, suspensions, name", TEMPLATES)
 def test_the_template_reads_back_as_the_example(tmp_path, model, suspensions, name):
     out = tmp_path / "car.json"
-    assert main(["vehicle", "--model", model, "--suspensions", suspensions,
-                 "--out", str(out)]) == 0
+    assert main(["vehicle", "--model", model, "--suspensions", suspensions, "--out", str(out)]) == 0
     assert_identical(bgjax.load_vehicle(out), VEHICLES[name]())
 
 
@@ -484,11 +556,17 @@ def _quarter_data(folder):
     ts = 0.01 * np.arange(300)
     table = np.column_stack([ts, 0.01 * rng.normal(size=ts.size), rng.normal(size=ts.size)])
     path = folder / "run.csv"
-    path.write_text("time,road,sprung_acceleration\n"
-                    + "\n".join(",".join(repr(float(x)) for x in row) for row in table) + "\n",
-                    encoding="utf-8")
-    meta = {"layout": "quarter_car", "road_input": "wheels",
-            "units": {"time": "s", "road": "m", "sprung_acceleration": "m/s^2"}}
+    path.write_text(
+        "time,road,sprung_acceleration\n"
+        + "\n".join(",".join(repr(float(x)) for x in row) for row in table)
+        + "\n",
+        encoding="utf-8",
+    )
+    meta = {
+        "layout": "quarter_car",
+        "road_input": "wheels",
+        "units": {"time": "s", "road": "m", "sprung_acceleration": "m/s^2"},
+    }
     (folder / "run.json").write_text(json.dumps(meta), encoding="utf-8")
     return path
 
@@ -514,8 +592,22 @@ def test_fit_starts_from_the_vehicle_file(tmp_path, captured, capsys):
     start = tmp_path / "start.json"
     start.write_text(json.dumps({"k_s": 18000.0}), encoding="utf-8")
     with pytest.raises(Reached):
-        main(["fit", str(data), "--vehicle", str(car), "--model", "quarter-car",
-              "--free", "k_s,b_s", "--start", str(start), "--out", out])
+        main(
+            [
+                "fit",
+                str(data),
+                "--vehicle",
+                str(car),
+                "--model",
+                "quarter-car",
+                "--free",
+                "k_s,b_s",
+                "--start",
+                str(start),
+                "--out",
+                out,
+            ]
+        )
     model, _ = captured["fit"]
     assert float(model.k_s) == 18000.0 and float(model.m_s) == 351.25
     assert float(model.k_t) == 1.9e5
@@ -529,25 +621,39 @@ def test_fit_vehicle_errors_are_one_line(tmp_path, captured, capsys):
     start = tmp_path / "start.json"
     start.write_text(json.dumps({"m_s": 300.0}), encoding="utf-8")
     cases = [
-        (["fit", str(data), "--vehicle", str(car), "--start", str(start)],
-         "'m_s' is not a free parameter (--free k_s,b_s); the values of the other parameters "
-         "belong in a vehicle file (--vehicle"),
-        (["fit", str(data), "--vehicle", str(car), "--model", "full-car"],
-         f"--model full-car does not match --vehicle {car}, which holds a QuarterCar "
-         "(--model quarter-car)"),
-        (["fit", "--vehicle", str(car)],
-         "the sample dataset is half-car ride data, which a QuarterCar (--model quarter-car) "
-         "does not fit"),
-        (["fit", str(data), "--vehicle", str(tmp_path / "absent.json")],
-         "absent.json: no such file or directory"),
-        (["design", "--vehicle", str(_own_car(tmp_path, bgjax.example_nonlinear_half_car(),
-                                              "nonlinear.json"))],
-         "design works on the linear models"),
+        (
+            ["fit", str(data), "--vehicle", str(car), "--start", str(start)],
+            "'m_s' is not a free parameter (--free k_s,b_s); the values of the other parameters "
+            "belong in a vehicle file (--vehicle",
+        ),
+        (
+            ["fit", str(data), "--vehicle", str(car), "--model", "full-car"],
+            f"--model full-car does not match --vehicle {car}, which holds a QuarterCar "
+            "(--model quarter-car)",
+        ),
+        (
+            ["fit", "--vehicle", str(car)],
+            "the sample dataset is half-car ride data, which a QuarterCar (--model quarter-car) "
+            "does not fit",
+        ),
+        (
+            ["fit", str(data), "--vehicle", str(tmp_path / "absent.json")],
+            "absent.json: no such file or directory",
+        ),
+        (
+            [
+                "design",
+                "--vehicle",
+                str(_own_car(tmp_path, bgjax.example_nonlinear_half_car(), "nonlinear.json")),
+            ],
+            "design works on the linear models",
+        ),
     ]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"model": "QuarterCar", "parameters": {"m_s": -3}}))
-    cases.append((["fit", str(data), "--vehicle", str(bad)],
-                  f"{bad}, key 'm_s': must be positive, got -3"))
+    cases.append(
+        (["fit", str(data), "--vehicle", str(bad)], f"{bad}, key 'm_s': must be positive, got -3")
+    )
     for argv, words in cases:
         assert main([*argv, "--out", out]) == 2
         line = _one_line_error(capsys)
@@ -558,8 +664,21 @@ def test_fit_vehicle_errors_are_one_line(tmp_path, captured, capsys):
 def test_design_starts_from_the_vehicle_file(tmp_path, captured):
     car = _own_car(tmp_path, bgjax.example_full_car("swing-axle"), m_s=1350.0, a=1.2, b=1.45)
     with pytest.raises(Reached):  # no --model: the file says which
-        main(["design", "--vehicle", str(car), "--road-length", "10", "--road-classes", "C",
-              "--speeds", "10", "--out", str(tmp_path / "design")])
+        main(
+            [
+                "design",
+                "--vehicle",
+                str(car),
+                "--road-length",
+                "10",
+                "--road-classes",
+                "C",
+                "--speeds",
+                "10",
+                "--out",
+                str(tmp_path / "design"),
+            ]
+        )
     vehicle, kwargs = captured["design"]
     assert_identical(vehicle, bgjax.load_vehicle(car))
     assert list(kwargs["free"]) == ["k_s", "b_s"]

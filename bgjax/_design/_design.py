@@ -124,8 +124,9 @@ def _swing_axle_margins(s: SwingAxleSuspension, tolerance, loop_tolerance):
     cos5 = _sqrt_or_self(1.0 - sine**2)
     beta5 = jnp.arcsin(jnp.clip(sine, -1.0 + 1e-9, 1.0 - 1e-9))
     beta6, rho = _column(g.r1, s.L, s.E, beta5)
-    state = SwingAxleState(beta5=beta5, beta6=beta6, beta1=rho - g.r2,
-                           G_y=s.E[0] + g.r4 * jnp.cos(beta5))
+    state = SwingAxleState(
+        beta5=beta5, beta6=beta6, beta1=rho - g.r2, G_y=s.E[0] + g.r4 * jnp.cos(beta5)
+    )
     rcond = SWING_AXLE_LOOPS((g, state), check=False).reciprocal_condition
     return {
         "lower arm reach (cos beta5)": cos5 - tolerance,
@@ -139,18 +140,28 @@ def _double_wishbone_margins(s: DoubleWishboneSuspension, tolerance, loop_tolera
     guess = g.default_guess(s.J, s.E, s.R_z) if s.guess is None else s.guess
     args = (s.J, s.E, s.R_z)
     # The same Newton solve as DoubleWishbone.solve_position, with its verdict kept as a number.
-    sol = optx.root_find(g._closure, optx.Newton(rtol=1e-12, atol=1e-12), guess, args=args,
-                         max_steps=64, throw=False)
+    sol = optx.root_find(
+        g._closure, optx.Newton(rtol=1e-12, atol=1e-12), guess, args=args, max_steps=64, throw=False
+    )
     angles = sol.value
     residual = jnp.max(jnp.abs(g._closure(angles, args)))
-    closed = (sol.result == optx.RESULTS.successful) & (
-        residual < 1e-9 * (g.r4 + g.r5 + g.r8 + g.r7)) & jnp.all(jnp.isfinite(angles))
+    closed = (
+        (sol.result == optx.RESULTS.successful)
+        & (residual < 1e-9 * (g.r4 + g.r5 + g.r8 + g.r7))
+        & jnp.all(jnp.isfinite(angles))
+    )
     angles = jnp.where(closed, angles, guess)
     beta5, beta7, beta8 = angles[0], angles[1], angles[2]
     beta6, rho = _column(g.r1, s.L, s.E, beta5)
     g_y = s.E[0] + g.r4 * jnp.cos(beta5)
-    state = DoubleWishboneState(beta5=beta5, beta6=beta6, beta7=beta7, beta8=beta8,
-                                beta1=rho - g.r2, R_y=g_y + g.r7 * jnp.cos(beta8 + g.rho4))
+    state = DoubleWishboneState(
+        beta5=beta5,
+        beta6=beta6,
+        beta7=beta7,
+        beta8=beta8,
+        beta1=rho - g.r2,
+        R_y=g_y + g.r7 * jnp.cos(beta8 + g.rho4),
+    )
     jac = jax.jacfwd(g._closure)(angles, args)
     dead_centre = jnp.abs(jnp.linalg.det(jac)) / (g.r4 * g.r5 * jnp.maximum(g.r8, g.r7))
     rcond = DOUBLE_WISHBONE_LOOPS((g, state), check=False).reciprocal_condition
@@ -252,15 +263,18 @@ class AssemblyGuard:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"AssemblyGuard.{name} must be finite and >= 0, got {value}")
         if not (math.isfinite(self.barrier_width) and self.barrier_width > 0):
-            raise ValueError(f"AssemblyGuard.barrier_width must be positive, got "
-                             f"{self.barrier_width}")
+            raise ValueError(
+                f"AssemblyGuard.barrier_width must be positive, got {self.barrier_width}"
+            )
         if not (isinstance(self.backtracking, int) and self.backtracking >= 1):
-            raise ValueError(f"AssemblyGuard.backtracking must be an integer >= 1, got "
-                             f"{self.backtracking!r}")
+            raise ValueError(
+                f"AssemblyGuard.backtracking must be an integer >= 1, got {self.backtracking!r}"
+            )
 
     def margins(self, vehicle) -> dict[str, jax.Array]:
-        return assembly_margins(vehicle, tolerance=self.tolerance,
-                                loop_tolerance=self.loop_tolerance)
+        return assembly_margins(
+            vehicle, tolerance=self.tolerance, loop_tolerance=self.loop_tolerance
+        )
 
 
 # ----------------------------------------------------------------------------------------
@@ -284,8 +298,10 @@ def _stack_roads(roads) -> RoadProfile:
     else:
         roads = list(roads)
         if not roads or not all(isinstance(r, RoadProfile) for r in roads):
-            raise ValueError("roads must be a non-empty list of bgjax.RoadProfile (e.g. "
-                             "bgjax.iso8608_profile) or one stacked profile")
+            raise ValueError(
+                "roads must be a non-empty list of bgjax.RoadProfile (e.g. "
+                "bgjax.iso8608_profile) or one stacked profile"
+            )
         roads = stack_profiles(roads)
     if roads.elevation.ndim != 3:
         raise ValueError("roads must be profiles or one profile stacked with stack_profiles")
@@ -340,8 +356,10 @@ class DesignProblem(eqx.Module):
         simulate_options: Mapping | None = None,
     ):
         if not hasattr(vehicle, "linear_model") or not hasattr(vehicle, "_value_checks"):
-            raise TypeError(f"design needs a bgjax vehicle (QuarterCar, HalfCar, FullCar), got "
-                            f"{type(vehicle).__name__}")
+            raise TypeError(
+                f"design needs a bgjax vehicle (QuarterCar, HalfCar, FullCar), got "
+                f"{type(vehicle).__name__}"
+            )
         self.vehicle = vehicle
         self.space = ParameterSpace(vehicle, free)
         # θ of the vehicle's own values: the optimiser starts there (θ = 0 is the reference
@@ -351,13 +369,17 @@ class DesignProblem(eqx.Module):
         n_roads = self.roads.elevation.shape[0]
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
         if speeds.ndim != 1 or speeds.size == 0:
-            raise ValueError(f"speeds must be a non-empty 1-D list of speeds [m/s], got shape "
-                             f"{speeds.shape}")
+            raise ValueError(
+                f"speeds must be a non-empty 1-D list of speeds [m/s], got shape {speeds.shape}"
+            )
         if not np.all(np.isfinite(speeds) & (speeds > 0)):
             raise ValueError(f"speeds must be finite and positive [m/s], got {speeds}")
         self.speeds = jnp.asarray(speeds)
-        self.road_labels = (tuple(road_labels) if road_labels is not None
-                            else tuple(f"road_{j}" for j in range(n_roads)))
+        self.road_labels = (
+            tuple(road_labels)
+            if road_labels is not None
+            else tuple(f"road_{j}" for j in range(n_roads))
+        )
         if len(self.road_labels) != n_roads:
             raise ValueError(f"{len(self.road_labels)} road labels for {n_roads} roads")
         self.layout = _default_layout(vehicle) if layout is None else layout
@@ -371,16 +393,18 @@ class DesignProblem(eqx.Module):
         names = eqx.filter_eval_shape(lambda v: v.linear_model(), vehicle).output_names
         body = "heave_acceleration" if "heave_acceleration" in names else "sprung_acceleration"
         self.channels = (body,) + tuple(
-            n for n in names if n.startswith(("suspension_deflection", "tyre_load")))
+            n for n in names if n.startswith(("suspension_deflection", "tyre_load"))
+        )
         # Metric names (and every shape or layout error) from one abstract evaluation.
-        shapes = jax.eval_shape(lambda t: self.batch_metrics(t)[0],
-                                jnp.zeros(self.space.size))
+        shapes = jax.eval_shape(lambda t: self.batch_metrics(t)[0], jnp.zeros(self.space.size))
         self.metric_names = tuple(shapes)
-        self.road_holding_names = tuple(n for n in self.metric_names
-                                        if n.startswith(ROAD_HOLDING_PREFIX))
+        self.road_holding_names = tuple(
+            n for n in self.metric_names if n.startswith(ROAD_HOLDING_PREFIX)
+        )
         if limits_apply_to not in ("every_run", "batch_mean"):
-            raise ValueError(f"limits_apply_to must be 'every_run' or 'batch_mean', got "
-                             f"{limits_apply_to!r}")
+            raise ValueError(
+                f"limits_apply_to must be 'every_run' or 'batch_mean', got {limits_apply_to!r}"
+            )
         self.limits_apply_to = limits_apply_to
         checked = self._check_limits(limits or {})
         self.limit_metrics = tuple((k, names) for k, (_, names) in checked.items())
@@ -394,11 +418,12 @@ class DesignProblem(eqx.Module):
     def _check_limits(self, limits: Mapping[str, float]) -> dict[str, tuple[float, tuple]]:
         out = {}
         for key, value in limits.items():
-            matched = tuple(n for n in self.metric_names
-                            if n == key or n.startswith(f"{key}_"))
+            matched = tuple(n for n in self.metric_names if n == key or n.startswith(f"{key}_"))
             if not matched:
-                raise ValueError(f"limit {key!r} names no ride metric of this vehicle; its "
-                                 f"metrics are {self.metric_names}")
+                raise ValueError(
+                    f"limit {key!r} names no ride metric of this vehicle; its "
+                    f"metrics are {self.metric_names}"
+                )
             try:
                 value = float(value)
             except (TypeError, ValueError):
@@ -410,8 +435,11 @@ class DesignProblem(eqx.Module):
 
     @property
     def n_constraints(self) -> int:
-        per = 1 if self.limits_apply_to == "batch_mean" else (
-            self.roads.elevation.shape[0] * self.speeds.shape[0])
+        per = (
+            1
+            if self.limits_apply_to == "batch_mean"
+            else (self.roads.elevation.shape[0] * self.speeds.shape[0])
+        )
         return sum(len(m) for _, m in self.limit_metrics) * per
 
     def vehicle_at(self, theta: Float[Array, " n_free"]):
@@ -420,14 +448,16 @@ class DesignProblem(eqx.Module):
 
     def _run_metrics(self, vehicle, road, speed):
         inputs = wheel_inputs(road, speed, layout=self.layout, wheelbase=self.wheelbase)
-        result = simulate(vehicle, inputs, outputs=self.channels, throw=False,
-                          **self.simulate_options)
+        result = simulate(
+            vehicle, inputs, outputs=self.channels, throw=False, **self.simulate_options
+        )
         # A failed run may hold inf/NaN, which the metrics' own checks would raise on: feed
         # them zeros and mark the run's metrics inf, so the objective says it failed.
         clean = jnp.where(result.success, result.outputs, 0.0)
         values = ride_metrics(vehicle, eqx.tree_at(lambda r: r.outputs, result, clean))
         return {k: jnp.where(result.success, v, jnp.inf) for k, v in values.items()}, (
-            result.success)
+            result.success
+        )
 
     def batch_metrics(self, theta) -> tuple[dict[str, jax.Array], jax.Array]:
         """Every ride metric of every run, name → `(n_roads, n_speeds)`, and the runs'
@@ -456,8 +486,10 @@ class DesignProblem(eqx.Module):
         weighted sum), and the run metrics it came from."""
         metrics, _ = self.batch_metrics(theta)
         comfort, road = self.comfort_and_road_holding(metrics)
-        value = (comfort_weight * comfort / comfort_scale
-                 + road_holding_weight * road / road_holding_scale)
+        value = (
+            comfort_weight * comfort / comfort_scale
+            + road_holding_weight * road / road_holding_scale
+        )
         return value, metrics
 
     def constraint_values(self, metrics) -> dict[str, jax.Array]:
@@ -531,44 +563,87 @@ class DesignResult:
 
     def table(self) -> list[dict]:
         """Rows `parameter, start, optimised, change_percent, unit`."""
-        return [dict(parameter=n, start=float(s), optimised=float(p),
-                     change_percent=float(100.0 * (p - s) / s) if s != 0 else float("nan"),
-                     unit=_unit_of(n))
-                for n, s, p in zip(self.labels, self.start, self.parameters)]
+        return [
+            dict(
+                parameter=n,
+                start=float(s),
+                optimised=float(p),
+                change_percent=float(100.0 * (p - s) / s) if s != 0 else float("nan"),
+                unit=_unit_of(n),
+            )
+            for n, s, p in zip(self.labels, self.start, self.parameters)
+        ]
 
     def format_table(self) -> str:
         """The result as a text table: parameters, then metrics and limits."""
-        rows = [[r["parameter"], f"{r['start']:.5g}", f"{r['optimised']:.5g}",
-                 "" if not math.isfinite(r["change_percent"]) else f"{r['change_percent']:+.1f}%",
-                 r["unit"]] for r in self.table()]
+        rows = [
+            [
+                r["parameter"],
+                f"{r['start']:.5g}",
+                f"{r['optimised']:.5g}",
+                "" if not math.isfinite(r["change_percent"]) else f"{r['change_percent']:+.1f}%",
+                r["unit"],
+            ]
+            for r in self.table()
+        ]
         lines = _text_table(["parameter", "start", "optimised", "change", "unit"], rows)
         metric_rows = [
-            ["comfort: Wk-weighted RMS body acceleration [m/s^2]",
-             f"{self.start_comfort:.5g}", f"{self.comfort:.5g}", ""],
-            ["road holding: dynamic tyre-load ratio [-]", f"{self.start_road_holding:.5g}",
-             f"{self.road_holding:.5g}", ""],
-            ["objective J (normalised)", f"{self.start_objective:.5g}",
-             f"{self.objective:.5g}", ""],
+            [
+                "comfort: Wk-weighted RMS body acceleration [m/s^2]",
+                f"{self.start_comfort:.5g}",
+                f"{self.comfort:.5g}",
+                "",
+            ],
+            [
+                "road holding: dynamic tyre-load ratio [-]",
+                f"{self.start_road_holding:.5g}",
+                f"{self.road_holding:.5g}",
+                "",
+            ],
+            [
+                "objective J (normalised)",
+                f"{self.start_objective:.5g}",
+                f"{self.objective:.5g}",
+                "",
+            ],
         ]
         for key, c in self.constraints.items():
-            metric_rows.append([f"limit {key} (worst run)", f"{c['start_worst']:.5g}",
-                                f"{c['worst']:.5g}",
-                                f"<= {c['limit']:.5g}: {'ok' if c['satisfied'] else 'VIOLATED'}"])
+            metric_rows.append(
+                [
+                    f"limit {key} (worst run)",
+                    f"{c['start_worst']:.5g}",
+                    f"{c['worst']:.5g}",
+                    f"<= {c['limit']:.5g}: {'ok' if c['satisfied'] else 'VIOLATED'}",
+                ]
+            )
         lines += [""] + _text_table(["metric", "start", "optimised", "limit"], metric_rows)
         return "\n".join(lines)
 
     def record(self) -> dict:
         """A JSON-ready record (finite numbers only)."""
         return {
-            "method": self.method, "weights": list(self.weights), "n_steps": self.n_steps,
-            "reason": self.reason, "satisfied": self.satisfied,
-            "parameters": [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                            for k, v in r.items()} for r in self.table()],
-            "comfort": self.comfort, "road_holding": self.road_holding,
-            "start_comfort": self.start_comfort, "start_road_holding": self.start_road_holding,
-            "objective": self.objective, "start_objective": self.start_objective,
-            "constraints": self.constraints, "margins": self.margins,
-            "speeds": self.speeds.tolist(), "road_labels": list(self.road_labels),
+            "method": self.method,
+            "weights": list(self.weights),
+            "n_steps": self.n_steps,
+            "reason": self.reason,
+            "satisfied": self.satisfied,
+            "parameters": [
+                {
+                    k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in r.items()
+                }
+                for r in self.table()
+            ],
+            "comfort": self.comfort,
+            "road_holding": self.road_holding,
+            "start_comfort": self.start_comfort,
+            "start_road_holding": self.start_road_holding,
+            "objective": self.objective,
+            "start_objective": self.start_objective,
+            "constraints": self.constraints,
+            "margins": self.margins,
+            "speeds": self.speeds.tolist(),
+            "road_labels": list(self.road_labels),
             "metrics": {k: v.tolist() for k, v in self.metrics.items()},
             "history": {k: v.tolist() for k, v in self.history.items()},
         }
@@ -608,27 +683,42 @@ class ParetoResult:
         parameters."""
         rows = []
         for i, w in enumerate(self.weights):
-            row = {"road_holding_weight": float(w), "comfort": float(self.comfort[i]),
-                   "road_holding": float(self.road_holding[i]),
-                   "satisfied": bool(self.satisfied[i])}
+            row = {
+                "road_holding_weight": float(w),
+                "comfort": float(self.comfort[i]),
+                "road_holding": float(self.road_holding[i]),
+                "satisfied": bool(self.satisfied[i]),
+            }
             row.update({n: float(self.parameters[i, j]) for j, n in enumerate(self.labels)})
             rows.append(row)
         return rows
 
     def format_table(self) -> str:
         head = ["w_road", "comfort [m/s^2]", "tyre-load ratio", "limits"] + list(self.labels)
-        rows = [[f"{r['road_holding_weight']:.3g}", f"{r['comfort']:.5g}",
-                 f"{r['road_holding']:.5g}", "ok" if r["satisfied"] else "VIOLATED"]
-                + [f"{r[n]:.5g}" for n in self.labels] for r in self.table()]
+        rows = [
+            [
+                f"{r['road_holding_weight']:.3g}",
+                f"{r['comfort']:.5g}",
+                f"{r['road_holding']:.5g}",
+                "ok" if r["satisfied"] else "VIOLATED",
+            ]
+            + [f"{r[n]:.5g}" for n in self.labels]
+            for r in self.table()
+        ]
         return "\n".join(_text_table(head, rows))
 
     def record(self) -> dict:
-        return {"rows": self.table(), "labels": list(self.labels),
-                "start": self.start.tolist(), "start_comfort": self.start_comfort,
-                "start_road_holding": self.start_road_holding, "limits": self.limits,
-                "worst": {k: v.tolist() for k, v in self.worst.items()},
-                "n_steps": self.n_steps,
-                "history": {k: v.tolist() for k, v in self.history.items()}}
+        return {
+            "rows": self.table(),
+            "labels": list(self.labels),
+            "start": self.start.tolist(),
+            "start_comfort": self.start_comfort,
+            "start_road_holding": self.start_road_holding,
+            "limits": self.limits,
+            "worst": {k: v.tolist() for k, v in self.worst.items()},
+            "n_steps": self.n_steps,
+            "history": {k: v.tolist() for k, v in self.history.items()},
+        }
 
 
 def _text_table(head, rows) -> list[str]:
@@ -656,8 +746,10 @@ def _check_options(method, steps, penalty, penalty_growth, multiplier_every, opt
     if not (isinstance(multiplier_every, int) and multiplier_every >= 1):
         raise ValueError(f"multiplier_every must be a positive integer, got {multiplier_every!r}")
     if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
-        raise ValueError(f"optimiser must be an optax.GradientTransformation (e.g. "
-                         f"optax.adam(0.05)), got {type(optimiser).__name__}")
+        raise ValueError(
+            f"optimiser must be an optax.GradientTransformation (e.g. "
+            f"optax.adam(0.05)), got {type(optimiser).__name__}"
+        )
 
 
 @functools.lru_cache(maxsize=64)
@@ -695,10 +787,15 @@ def _lagrangian(problem: DesignProblem, settings: _StepSettings, theta, w, lam, 
     if guard.barrier_weight > 0:
         total = total + guard.barrier_weight * _barrier(margins, guard.barrier_width)
     violation = jnp.max(jnp.maximum(g, 0.0)) if g.shape[0] else jnp.zeros(())
-    aux = dict(objective=objective, comfort=comfort, road_holding=road,
-               max_violation=violation, lowest_margin=_lowest(margins), constraints=g,
-               detail=dict(metrics=metrics, margins=margins,
-                           limits=problem.constraint_values(metrics)))
+    aux = dict(
+        objective=objective,
+        comfort=comfort,
+        road_holding=road,
+        max_violation=violation,
+        lowest_margin=_lowest(margins),
+        constraints=g,
+        detail=dict(metrics=metrics, margins=margins, limits=problem.constraint_values(metrics)),
+    )
     return total, aux
 
 
@@ -707,13 +804,15 @@ def _step(problem: DesignProblem, settings: _StepSettings, carry, w, scales):
     theta, opt_state, lam, mu, count, last_violation = carry
     guard = settings.guard
     (total, aux), grad = jax.value_and_grad(_lagrangian, argnums=2, has_aux=True)(
-        problem, settings, theta, w, lam, mu, scales)
+        problem, settings, theta, w, lam, mu, scales
+    )
     finite = jnp.isfinite(total) & jnp.all(jnp.isfinite(grad))
     grad = jnp.where(finite, grad, 0.0)
     updates, new_state = settings.optimiser.update(grad, opt_state, theta)
     halvings = 0.5 ** jnp.arange(guard.backtracking)
-    ok = jax.vmap(lambda c: _all_positive(guard.margins(
-        problem.vehicle_at(theta + c * updates))))(halvings)
+    ok = jax.vmap(lambda c: _all_positive(guard.margins(problem.vehicle_at(theta + c * updates))))(
+        halvings
+    )
     accepted = finite & jnp.any(ok)
     scale = jnp.where(accepted, halvings[jnp.argmax(ok)], 0.0)
     new_theta = theta + scale * updates
@@ -724,8 +823,9 @@ def _step(problem: DesignProblem, settings: _StepSettings, carry, w, scales):
         outer = (count + 1) % settings.multiplier_every == 0
         lam = jnp.where(outer & finite, jnp.maximum(lam + mu * g, 0.0), lam)
         grow = outer & (violation > 0.25 * last_violation)
-        new_mu = jnp.where(grow, jnp.minimum(mu * settings.penalty_growth,
-                                             settings.max_penalty), mu)
+        new_mu = jnp.where(
+            grow, jnp.minimum(mu * settings.penalty_growth, settings.max_penalty), mu
+        )
         last_violation = jnp.where(outer, violation, last_violation)
     else:
         new_mu = mu
@@ -745,8 +845,20 @@ def _design_step(problem: DesignProblem, settings: _StepSettings, carry, w, scal
     return jax.vmap(lambda c, ww: _step(problem, settings, c, ww, scales))(carry, w)
 
 
-def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser, steps, penalty,
-              penalty_growth, max_penalty, multiplier_every, guard: AssemblyGuard, progress):
+def _optimise(
+    problem: DesignProblem,
+    weights: np.ndarray,
+    *,
+    method,
+    optimiser,
+    steps,
+    penalty,
+    penalty_growth,
+    max_penalty,
+    multiplier_every,
+    guard: AssemblyGuard,
+    progress,
+):
     """Optimise `len(weights)` designs at once (`weights`: `(n, 2)` comfort and road-holding
     weights), all from the problem's start design.
 
@@ -770,27 +882,38 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
     start_margins = guard.margins(problem.vehicle)
     failing = [k for k, v in start_margins.items() if not bool(jnp.asarray(v) > 0)]
     if failing:
-        raise ValueError(f"the start design is not assemblable with the required margin "
-                         f"(AssemblyGuard): {failing}")
+        raise ValueError(
+            f"the start design is not assemblable with the required margin "
+            f"(AssemblyGuard): {failing}"
+        )
 
     def run_step(carry, w, scales):
         return _design_step(problem, settings, carry, w, scales)
 
     theta0 = jnp.broadcast_to(jnp.asarray(problem.theta_start), (n, n_free))
-    carry = (theta0, jax.vmap(optimiser.init)(theta0), jnp.zeros((n, problem.n_constraints)),
-             jnp.full((n,), penalty, dtype=float), jnp.zeros((n,), jnp.int32),
-             jnp.full((n,), jnp.inf, dtype=float))
+    carry = (
+        theta0,
+        jax.vmap(optimiser.init)(theta0),
+        jnp.zeros((n, problem.n_constraints)),
+        jnp.full((n,), penalty, dtype=float),
+        jnp.zeros((n,), jnp.int32),
+        jnp.full((n,), jnp.inf, dtype=float),
+    )
     w = jnp.asarray(weights, dtype=float)
     _, start = run_step(carry, w, jnp.ones(2))  # evaluation only: the update is discarded
     start = jax.device_get(start)
     comfort_ref = float(start["comfort"][0])
     road_ref = float(start["road_holding"][0])
     if not (np.all(start["finite"]) and math.isfinite(comfort_ref) and math.isfinite(road_ref)):
-        raise ValueError("the start design's simulation fails on some road or speed; check the "
-                         "vehicle and the roads")
+        raise ValueError(
+            "the start design's simulation fails on some road or speed; check the "
+            "vehicle and the roads"
+        )
     if not (comfort_ref > 0 and road_ref > 0):
-        raise ValueError("the start design has a zero comfort or road-holding metric (a flat "
-                         "road?); the objective cannot be normalised")
+        raise ValueError(
+            "the start design has a zero comfort or road-holding metric (a flat "
+            "road?); the objective cannot be normalised"
+        )
     scales = jnp.array([comfort_ref, road_ref])
 
     records = []
@@ -807,13 +930,17 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
         records.append(record)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(objective=f"{float(np.mean(record['objective'])):.4g}",
-                            violation=f"{float(np.max(record['max_violation'])):.2g}")
+            bar.set_postfix(
+                objective=f"{float(np.mean(record['objective'])):.4g}",
+                violation=f"{float(np.max(record['max_violation'])):.2g}",
+            )
         elif callable(progress):
             progress(i, {k: (v[0] if n == 1 else v) for k, v in record.items()})
         if not np.all(record["finite"]):
-            reason = (f"stopped at step {i}: the objective or its gradient is not finite (a "
-                      "simulation failed)")
+            reason = (
+                f"stopped at step {i}: the objective or its gradient is not finite (a "
+                "simulation failed)"
+            )
             break
     if bar is not None:
         bar.close()
@@ -822,10 +949,19 @@ def _optimise(problem: DesignProblem, weights: np.ndarray, *, method, optimiser,
     _, final = run_step(carry, w, scales)  # evaluation of the final designs
     final = jax.device_get(final)
     physical = np.asarray(jax.vmap(problem.space.to_physical)(theta))
-    return dict(start=start["detail"], final=final["detail"], start_summary=start,
-                final_summary=final, physical=physical, history=history,
-                comfort_ref=comfort_ref, road_ref=road_ref, reason=reason,
-                n_steps=len(records), n_traces=_STEP_TRACES[0] - traces_before)
+    return dict(
+        start=start["detail"],
+        final=final["detail"],
+        start_summary=start,
+        final_summary=final,
+        physical=physical,
+        history=history,
+        comfort_ref=comfort_ref,
+        road_ref=road_ref,
+        reason=reason,
+        n_steps=len(records),
+        n_traces=_STEP_TRACES[0] - traces_before,
+    )
 
 
 def _constraint_summary(problem, start, final, i, constraint_tolerance):
@@ -833,18 +969,40 @@ def _constraint_summary(problem, start, final, i, constraint_tolerance):
     for key, (limit, _) in problem.limits.items():
         g = np.asarray(final["limits"][key][i])
         g0 = np.asarray(start["limits"][key][0])
-        out[key] = {"limit": limit, "worst": float(limit * (1.0 + g.max())),
-                    "start_worst": float(limit * (1.0 + g0.max())),
-                    "satisfied": bool(g.max() <= constraint_tolerance),
-                    "applies_to": problem.limits_apply_to}
+        out[key] = {
+            "limit": limit,
+            "worst": float(limit * (1.0 + g.max())),
+            "start_worst": float(limit * (1.0 + g0.max())),
+            "satisfied": bool(g.max() <= constraint_tolerance),
+            "applies_to": problem.limits_apply_to,
+        }
     return out
 
 
-def _make_problem(vehicle, roads, speeds, free, limits, limits_apply_to, layout, wheelbase,
-                  road_labels, simulate_options):
-    return DesignProblem(vehicle, roads, speeds, free=free, limits=limits,
-                         limits_apply_to=limits_apply_to, layout=layout, wheelbase=wheelbase,
-                         road_labels=road_labels, simulate_options=simulate_options)
+def _make_problem(
+    vehicle,
+    roads,
+    speeds,
+    free,
+    limits,
+    limits_apply_to,
+    layout,
+    wheelbase,
+    road_labels,
+    simulate_options,
+):
+    return DesignProblem(
+        vehicle,
+        roads,
+        speeds,
+        free=free,
+        limits=limits,
+        limits_apply_to=limits_apply_to,
+        layout=layout,
+        wheelbase=wheelbase,
+        road_labels=road_labels,
+        simulate_options=simulate_options,
+    )
 
 
 def design(
@@ -911,14 +1069,36 @@ def design(
     _check_options(method, steps, penalty, penalty_growth, multiplier_every, optimiser)
     weights = np.array([[comfort_weight, road_holding_weight]], dtype=float)
     if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
-        raise ValueError(f"comfort_weight and road_holding_weight must be finite, >= 0 and not "
-                         f"both 0; got {comfort_weight}, {road_holding_weight}")
+        raise ValueError(
+            f"comfort_weight and road_holding_weight must be finite, >= 0 and not "
+            f"both 0; got {comfort_weight}, {road_holding_weight}"
+        )
     guard = AssemblyGuard() if assembly is None else assembly
-    problem = _make_problem(vehicle, roads, speeds, free, limits, limits_apply_to, layout,
-                            wheelbase, road_labels, simulate_options)
-    out = _optimise(problem, weights, method=method, optimiser=optimiser, steps=steps,
-                    penalty=penalty, penalty_growth=penalty_growth, max_penalty=max_penalty,
-                    multiplier_every=multiplier_every, guard=guard, progress=progress)
+    problem = _make_problem(
+        vehicle,
+        roads,
+        speeds,
+        free,
+        limits,
+        limits_apply_to,
+        layout,
+        wheelbase,
+        road_labels,
+        simulate_options,
+    )
+    out = _optimise(
+        problem,
+        weights,
+        method=method,
+        optimiser=optimiser,
+        steps=steps,
+        penalty=penalty,
+        penalty_growth=penalty_growth,
+        max_penalty=max_penalty,
+        multiplier_every=multiplier_every,
+        guard=guard,
+        progress=progress,
+    )
     start, final = out["start"], out["final"]
     physical = out["physical"][0]
     constraints = _constraint_summary(problem, start, final, 0, constraint_tolerance)
@@ -991,28 +1171,50 @@ def pareto_front(
     _check_options(method, steps, penalty, penalty_growth, multiplier_every, optimiser)
     w = np.asarray(weights, dtype=float)
     if w.ndim != 1 or w.size == 0:
-        raise ValueError(f"weights must be a non-empty 1-D array of road-holding weights in "
-                         f"[0, 1], got shape {w.shape}")
+        raise ValueError(
+            f"weights must be a non-empty 1-D array of road-holding weights in "
+            f"[0, 1], got shape {w.shape}"
+        )
     if not np.all(np.isfinite(w) & (w >= 0) & (w <= 1)):
         raise ValueError(f"weights must lie in [0, 1] (road-holding share), got {w}")
     guard = AssemblyGuard() if assembly is None else assembly
-    problem = _make_problem(vehicle, roads, speeds, free, limits, limits_apply_to, layout,
-                            wheelbase, road_labels, simulate_options)
+    problem = _make_problem(
+        vehicle,
+        roads,
+        speeds,
+        free,
+        limits,
+        limits_apply_to,
+        layout,
+        wheelbase,
+        road_labels,
+        simulate_options,
+    )
     pairs = np.stack([1.0 - w, w], axis=1)
-    out = _optimise(problem, pairs, method=method, optimiser=optimiser, steps=steps,
-                    penalty=penalty, penalty_growth=penalty_growth, max_penalty=max_penalty,
-                    multiplier_every=multiplier_every, guard=guard, progress=progress)
+    out = _optimise(
+        problem,
+        pairs,
+        method=method,
+        optimiser=optimiser,
+        steps=steps,
+        penalty=penalty,
+        penalty_growth=penalty_growth,
+        max_penalty=max_penalty,
+        multiplier_every=multiplier_every,
+        guard=guard,
+        progress=progress,
+    )
     start, final = out["start"], out["final"]
     comfort = np.asarray(out["final_summary"]["comfort"])
     road = np.asarray(out["final_summary"]["road_holding"])
-    summaries = [_constraint_summary(problem, start, final, i, constraint_tolerance)
-                 for i in range(w.size)]
+    summaries = [
+        _constraint_summary(problem, start, final, i, constraint_tolerance) for i in range(w.size)
+    ]
     return ParetoResult(
         weights=w,
         comfort=comfort,
         road_holding=road,
-        objective=pairs[:, 0] * comfort / out["comfort_ref"] + pairs[:, 1] * road / out[
-            "road_ref"],
+        objective=pairs[:, 0] * comfort / out["comfort_ref"] + pairs[:, 1] * road / out["road_ref"],
         parameters=out["physical"],
         labels=problem.space.labels,
         vehicles=[problem.space.apply(vehicle, jnp.asarray(p)) for p in out["physical"]],
@@ -1059,10 +1261,12 @@ def _plot_history(path: Path, result: DesignResult):
     axes[0].legend(fontsize=8)
     axes[1].plot(k, h["comfort"], color="C2")
     axes[1].set_ylabel("comfort a_w [m/s²]")
-    axes[2].semilogy(k, np.maximum(h["max_violation"], 1e-12), color="C3",
-                     label="worst limit violation")
-    axes[2].semilogy(k, np.maximum(h["lowest_margin"], 1e-12), color="C4",
-                     label="lowest assembly margin")
+    axes[2].semilogy(
+        k, np.maximum(h["max_violation"], 1e-12), color="C3", label="worst limit violation"
+    )
+    axes[2].semilogy(
+        k, np.maximum(h["lowest_margin"], 1e-12), color="C4", label="lowest assembly margin"
+    )
     axes[2].set_ylabel("normalised")
     axes[2].set_xlabel("optimiser step")
     axes[2].legend(fontsize=8)
@@ -1101,19 +1305,29 @@ def _plot_pareto(path: Path, pareto: ParetoResult, design_result: DesignResult |
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     order = np.argsort(pareto.weights)
-    ax.plot(pareto.road_holding[order], pareto.comfort[order], "-o", ms=4,
-            label="Pareto front (weighted sum)")
+    ax.plot(
+        pareto.road_holding[order],
+        pareto.comfort[order],
+        "-o",
+        ms=4,
+        label="Pareto front (weighted sum)",
+    )
     for i in order:
-        ax.annotate(f"w={pareto.weights[i]:.2g}", (pareto.road_holding[i], pareto.comfort[i]),
-                    fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.annotate(
+            f"w={pareto.weights[i]:.2g}",
+            (pareto.road_holding[i], pareto.comfort[i]),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+        )
     ax.plot([pareto.start_road_holding], [pareto.start_comfort], "ks", label="start design")
     if design_result is not None:
-        ax.plot([design_result.road_holding], [design_result.comfort], "r*", ms=10,
-                label="design")
+        ax.plot([design_result.road_holding], [design_result.comfort], "r*", ms=10, label="design")
     bad = ~pareto.satisfied
     if np.any(bad):
-        ax.plot(pareto.road_holding[bad], pareto.comfort[bad], "x", color="C3",
-                label="limit violated")
+        ax.plot(
+            pareto.road_holding[bad], pareto.comfort[bad], "x", color="C3", label="limit violated"
+        )
     ax.set_xlabel("road holding: dynamic tyre-load ratio [-]  (lower is better)")
     ax.set_ylabel("comfort: Wk-weighted RMS body acceleration [m/s²]")
     ax.grid(alpha=0.3)
@@ -1143,8 +1357,9 @@ def write_design_report(
         raise ValueError("nothing to report: pass a DesignResult and/or a ParetoResult")
     out = Path(out)
     if out.exists() and not force:
-        raise FileExistsError(f"output folder {out} exists; pass force=True (--force) to "
-                              "replace it")
+        raise FileExistsError(
+            f"output folder {out} exists; pass force=True (--force) to replace it"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
@@ -1158,11 +1373,11 @@ def write_design_report(
             record["pareto_front"] = pareto.record()
             if result is None:
                 _plot_pareto_history(tmp / "history.png", pareto)
-            text += ["Pareto front (comfort vs road holding)", "=" * 39, pareto.format_table(),
-                     ""]
+            text += ["Pareto front (comfort vs road holding)", "=" * 39, pareto.format_table(), ""]
             _plot_pareto(tmp / "pareto_front.png", pareto, result)
         (tmp / "design.json").write_text(
-            json.dumps(_finite_json(record), indent=2, allow_nan=False) + "\n")
+            json.dumps(_finite_json(record), indent=2, allow_nan=False) + "\n"
+        )
         (tmp / "table.txt").write_text("\n".join(text))
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
@@ -1175,4 +1390,3 @@ def write_design_report(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
-

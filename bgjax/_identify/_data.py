@@ -46,5 +46,3 @@ class RideRun(eqx.Module):
         if name not in self.channels:
             raise KeyError(f"run {self.name!r} has no channel {name!r}; it has {self.channels}")
         return self.measured[:, self.channels.index(name)]
-
-

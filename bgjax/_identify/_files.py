@@ -527,7 +527,8 @@ def _read_npz(path: Path) -> tuple[_Table, str | None]:
                 continue
             if array.ndim != 1:
                 raise RideDataError(
-                    path, f"must be 1-D (one value per sample), got shape {array.shape}.",
+                    path,
+                    f"must be 1-D (one value per sample), got shape {array.shape}.",
                     column=key,
                 )
             if array.dtype.kind not in "iuf":
@@ -554,9 +555,7 @@ def _read_npz(path: Path) -> tuple[_Table, str | None]:
     return _Table(path, columns, data, np.arange(n), "sample", None), metadata
 
 
-def _read_mdf(
-    path: Path, meta: dict[str, Any], meta_path: Path
-) -> tuple[_Table, dict[str, Any]]:
+def _read_mdf(path: Path, meta: dict[str, Any], meta_path: Path) -> tuple[_Table, dict[str, Any]]:
     try:
         from asammdf import MDF
     except ImportError as error:
@@ -590,13 +589,15 @@ def _read_mdf(
                 signal = mdf.get(logger_name)
             except Exception:  # asammdf raises MdfException for a missing channel
                 raise RideDataError(
-                    path, f"the logger channel {logger_name!r} (mapped to {target!r}) is missing.",
+                    path,
+                    f"the logger channel {logger_name!r} (mapped to {target!r}) is missing.",
                     column=target,
                 ) from None
             samples = np.asarray(signal.samples)
             if samples.ndim != 1 or samples.dtype.kind not in "iuf":
                 raise RideDataError(
-                    path, f"logger channel {logger_name!r} is not a scalar numeric signal.",
+                    path,
+                    f"logger channel {logger_name!r} is not a scalar numeric signal.",
                     column=target,
                 )
             if units is not None and target not in units and getattr(signal, "unit", ""):
@@ -808,7 +809,10 @@ def _check_columns(table: _Table, layout_name: str, road_input: str) -> dict[str
     layout = _LAYOUTS[layout_name]
     if columns[0] != "time":
         raise RideDataError(
-            path, "the first column must be 'time'.", column=columns[0], row=row,
+            path,
+            "the first column must be 'time'.",
+            column=columns[0],
+            row=row,
         )
     all_road = {c: name for name, spec in _LAYOUTS.items() for c in spec.road_columns}
     all_profile = set(_ONE_TRACK + _TWO_TRACKS)
@@ -921,7 +925,8 @@ def _check_sensors(meta: dict[str, Any], meta_path: Path, columns: list[str]) ->
     for name in sensors:
         if name not in columns:
             raise RideDataError(
-                meta_path, "'sensors' describes a column the data file does not have.",
+                meta_path,
+                "'sensors' describes a column the data file does not have.",
                 column=name,
             )
 

@@ -142,8 +142,10 @@ class FitResult:
         runs = [runs] if isinstance(runs, RideRun) else list(runs)
         if len(runs) != len(self.run_names):
             raise ValueError(f"the fit had {len(self.run_names)} runs, got {len(runs)}")
-        return [simulate(self.model, r.road, outputs=r.channels, initial_state=x0).outputs
-                for r, x0 in zip(runs, self.initial_states)]
+        return [
+            simulate(self.model, r.road, outputs=r.channels, initial_state=x0).outputs
+            for r, x0 in zip(runs, self.initial_states)
+        ]
 
     def table(self) -> list[dict]:
         """Rows `parameter, start, estimate, lower, upper` for reports."""
@@ -168,7 +170,8 @@ def _check_runs(model, runs: Sequence[RideRun]):
             raise ValueError(
                 f"run {r.name!r}: its road has {r.road.n_wheels} wheels {r.road.wheel_names}, "
                 f"but {type(model).__name__} has {n_wheels} road inputs: ride data of another "
-                "vehicle layout")
+                "vehicle layout"
+            )
         unknown = [c for c in r.channels if c not in names]
         if unknown:
             raise ValueError(
@@ -307,14 +310,19 @@ def fit(
             duration = (n_t - 1) * float(r.ts[1] - r.ts[0])
             if skip == 0:
                 raise ValueError(f"run {r.name!r} has {n_t} samples; a fit needs at least 10")
-            why = ("" if warmup is not None else " (the nonlinear-geometry half car's default "
-                   "with initial_state='estimate': the time its slowest mode takes to decay "
-                   "to 1 %)")
+            why = (
+                ""
+                if warmup is not None
+                else " (the nonlinear-geometry half car's default "
+                "with initial_state='estimate': the time its slowest mode takes to decay "
+                "to 1 %)"
+            )
             raise ValueError(
                 f"run {r.name!r} lasts {duration:g} s, and a warm-up of {w:g} s{why} leaves "
                 f"{max(n_t - skip, 0)} of its {n_t} samples in the loss. Pass "
                 "initial_state='equilibrium' if the run starts at rest on the road, or a "
-                "shorter warmup.")
+                "shorter warmup."
+            )
         skips.append(skip)
 
     # Per-channel scale (RMS of the measurement after the warm-up) and weight.
@@ -379,7 +387,11 @@ def fit(
         best = theta_starts[int(np.argmin(losses))]
 
     theta, history, n_steps, converged, reason, final = _iterate(
-        solver, problem, best, max_steps, progress,
+        solver,
+        problem,
+        best,
+        max_steps,
+        progress,
         lambda theta: _start_failure(model, space, runs, options, theta),
     )
     p_hat, dp_dtheta = (np.asarray(x) for x in _physical(space, theta))
@@ -387,8 +399,15 @@ def fit(
     # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
     jac = np.asarray(final.jacobian) / dp_dtheta
     ranks = [int(k) for k in final.state_ranks]
-    cov = _covariance(jac, r, p_hat, residual_blocks(problem), method=covariance,
-                      n_nuisance=sum(ranks), threshold=identifiability_threshold)
+    cov = _covariance(
+        jac,
+        r,
+        p_hat,
+        residual_blocks(problem),
+        method=covariance,
+        n_nuisance=sum(ranks),
+        threshold=identifiability_threshold,
+    )
     labels = space.labels
     std = cov.std
     unidentifiable = [_combination(cov.vt[i], labels) for i in np.nonzero(cov.weak)[0]]
@@ -403,15 +422,22 @@ def fit(
         proj_var = np.diag(np.linalg.pinv(projected.T @ projected))
         with np.errstate(invalid="ignore", divide="ignore"):
             widening = np.sqrt(proj_var / raw_var)
-        confounded = [f"{labels[i]} ({widening[i]:.0f}×)" for i in range(len(labels))
-                      if not np.isfinite(std[i]) or widening[i] > _TRANSIENT_WIDENING]
+        confounded = [
+            f"{labels[i]} ({widening[i]:.0f}×)"
+            for i in range(len(labels))
+            if not np.isfinite(std[i]) or widening[i] > _TRANSIENT_WIDENING
+        ]
     if unidentifiable:
-        message = ("the data cannot separate these parameters; only the combination(s) "
-                   f"{unidentifiable} are identified. Fix all but one of them, or add data "
-                   "that excites them differently.")
+        message = (
+            "the data cannot separate these parameters; only the combination(s) "
+            f"{unidentifiable} are identified. Fix all but one of them, or add data "
+            "that excites them differently."
+        )
         if confounded:
-            message += (" With the initial states estimated, the runs may be too short to "
-                        "separate the initial transient from the parameters.")
+            message += (
+                " With the initial states estimated, the runs may be too short to "
+                "separate the initial transient from the parameters."
+            )
         warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
     elif confounded:
         warnings.warn(
@@ -419,7 +445,10 @@ def fit(
             "with the initial states unknown, the standard errors of "
             f"{confounded} are more than {_TRANSIENT_WIDENING:g} times those with known "
             "initial states. Give longer runs, or pass initial_state='equilibrium' (or the "
-            "states) if they are known.", IdentifiabilityWarning, stacklevel=2)
+            "states) if they are known.",
+            IdentifiabilityWarning,
+            stacklevel=2,
+        )
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov.matrix / np.outer(std, std)
 
@@ -427,15 +456,26 @@ def fit(
     for run, err, skip in zip(runs, final.errors, skips):
         err = np.asarray(err)[skip:]
         white.append({c: _whiteness(err[:, j]) for j, c in enumerate(run.channels)})
-    coloured = sorted({f"{run.name}:{c}" for run, w in zip(runs, white)
-                       for c, v in w.items() if v["ljung_box_p"] < _WHITENESS_LEVEL})
+    coloured = sorted(
+        {
+            f"{run.name}:{c}"
+            for run, w in zip(runs, white)
+            for c, v in w.items()
+            if v["ljung_box_p"] < _WHITENESS_LEVEL
+        }
+    )
     if covariance == "classical" and coloured:
         warnings.warn(
             f"classical intervals assume white residuals, but the residuals of {coloured} are "
             f"not white (Ljung–Box p < {_WHITENESS_LEVEL}); the intervals are likely too "
-            "narrow. Use covariance='hac'.", UserWarning, stacklevel=2)
-    starts_out = tuple(None if isinstance(model, NonlinearHalfCar) and given[i] is None
-                       else np.asarray(x) for i, x in enumerate(final.initial_states))
+            "narrow. Use covariance='hac'.",
+            UserWarning,
+            stacklevel=2,
+        )
+    starts_out = tuple(
+        None if isinstance(model, NonlinearHalfCar) and given[i] is None else np.asarray(x)
+        for i, x in enumerate(final.initial_states)
+    )
     model_hat = _apply(space, model, jnp.asarray(p_hat))
     return FitResult(
         model=model_hat,
@@ -460,7 +500,8 @@ def fit(
         initial_states=starts_out,
         initial_state_method=tuple(
             "estimate (warm-up left out)" if m == "estimate" and not e else m
-            for m, e in zip(methods, problem.estimate_initial)),
+            for m, e in zip(methods, problem.estimate_initial)
+        ),
         state_names=_state_names(model),
         warmup=tuple(float(w) for w in warmups),
         whiteness=tuple(white),
@@ -487,19 +528,26 @@ def _initial_state_spec(model, runs, initial_state):
     def one(spec, run):
         if isinstance(spec, str):
             if spec not in ("estimate", "equilibrium"):
-                raise ValueError(f"initial_state must be 'estimate', 'equilibrium' or a state "
-                                 f"array, got {spec!r}")
+                raise ValueError(
+                    f"initial_state must be 'estimate', 'equilibrium' or a state "
+                    f"array, got {spec!r}"
+                )
             return spec, None
         x0 = np.asarray(spec, dtype=float)
         if x0.shape != (n,):
-            raise ValueError(f"run {run.name!r}: a given initial state must have shape ({n},), "
-                             f"the states {names}; got shape {x0.shape}")
+            raise ValueError(
+                f"run {run.name!r}: a given initial state must have shape ({n},), "
+                f"the states {names}; got shape {x0.shape}"
+            )
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"run {run.name!r}: the given initial state is not finite")
         return "given", jnp.asarray(x0)
 
-    per_run = isinstance(initial_state, list | tuple) and len(initial_state) == len(runs) and (
-        all(isinstance(s, str) or np.ndim(s) == 1 for s in initial_state))
+    per_run = (
+        isinstance(initial_state, list | tuple)
+        and len(initial_state) == len(runs)
+        and (all(isinstance(s, str) or np.ndim(s) == 1 for s in initial_state))
+    )
     if isinstance(initial_state, np.ndarray | jax.Array) and np.ndim(initial_state) == 2:
         per_run = True
     specs = list(initial_state) if per_run else [initial_state] * len(runs)
@@ -516,8 +564,9 @@ def _warmups(model, runs, warmup, methods) -> list[float]:
             default = _decay_time(model)
             return [default if m == "estimate" else 0.0 for m in methods]
         return [0.0] * len(runs)
-    values = list(warmup) if isinstance(warmup, list | tuple | np.ndarray) else (
-        [warmup] * len(runs))
+    values = (
+        list(warmup) if isinstance(warmup, list | tuple | np.ndarray) else ([warmup] * len(runs))
+    )
     if len(values) != len(runs):
         raise ValueError(f"warmup has {len(values)} values for {len(runs)} runs")
     values = [float(v) for v in values]
@@ -531,8 +580,10 @@ def _decay_time(model: NonlinearHalfCar) -> float:
     a, _ = model.tangent_state_space()
     rate = float(np.min(-np.linalg.eigvals(np.asarray(a)).real))
     if not rate > 0:
-        raise ValueError("the start model's linearisation is not damped (an eigenvalue with "
-                         "non-negative real part): give warmup explicitly")
+        raise ValueError(
+            "the start model's linearisation is not damped (an eigenvalue with "
+            "non-negative real part): give warmup explicitly"
+        )
     return math.log(1.0 / _WARMUP_DECAY) / rate
 
 
@@ -567,8 +618,11 @@ def _check_start_range(space: ParameterSpace, physical, theta) -> None:
     for i in np.nonzero(~np.isfinite(np.asarray(theta)))[0]:
         label = space.labels[i]
         p = next(q for q in space.parameters if label.split("[")[0] == q.path)
-        need = f"inside the bounds {p.bounds}" if p.bounds is not None else (
-            "positive (it is fitted in log space)")
+        need = (
+            f"inside the bounds {p.bounds}"
+            if p.bounds is not None
+            else ("positive (it is fitted in log space)")
+        )
         raise ValueError(f"start value of {label!r} ({physical[i]}) must be {need}")
 
 
@@ -587,8 +641,10 @@ def _start_failure(model, space, runs, options, theta) -> str:
             except Exception as e:  # the checked simulation's own message
                 reason = _error_message(e)
                 break
-    return (f"the simulation fails at the start values ({values}): {reason}. Start the fit "
-            "from values at which the model can be simulated")
+    return (
+        f"the simulation fails at the start values ({values}): {reason}. Start the fit "
+        "from values at which the model can be simulated"
+    )
 
 
 def _error_message(error: Exception) -> str:
@@ -703,8 +759,9 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
             break
         if bool(done):
             converged = bool(ok)
-            reason = "converged (relative and absolute tolerances met)" if converged else str(
-                result)
+            reason = (
+                "converged (relative and absolute tolerances met)" if converged else str(result)
+            )
             break
     theta = _finish(solver, problem, theta, state, result)
     return theta, history, n, bool(converged), reason, evaluate_concrete(problem, theta, True)

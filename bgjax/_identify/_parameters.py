@@ -19,8 +19,7 @@ import numpy as np
 from .._models._files import _rebuilt, runtime_message
 from .._types import ArrayLike
 
-__all__ = ["FreeParameter", "ParameterSpace", "parameter_paths", "resolve_path",
-           "with_parameters"]
+__all__ = ["FreeParameter", "ParameterSpace", "parameter_paths", "resolve_path", "with_parameters"]
 
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
 
@@ -114,15 +113,19 @@ def with_parameters(vehicle: eqx.Module, values: Mapping[str, ArrayLike]) -> eqx
     getters, new = [], []
     for path, value in values.items():
         if path not in known:
-            raise ValueError(f"{path!r} is not a parameter of the {type(vehicle).__name__}; "
-                             f"its parameters are {', '.join(known)}")
+            raise ValueError(
+                f"{path!r} is not a parameter of the {type(vehicle).__name__}; "
+                f"its parameters are {', '.join(known)}"
+            )
         getter = resolve_path(path)
         old = getter(vehicle)
         try:
             value = jnp.broadcast_to(jnp.asarray(value, dtype=old.dtype), old.shape)
         except (TypeError, ValueError):
-            raise ValueError(f"the value of {path!r} must be a number or an array of shape "
-                             f"{old.shape}, got {value!r}") from None
+            raise ValueError(
+                f"the value of {path!r} must be a number or an array of shape "
+                f"{old.shape}, got {value!r}"
+            ) from None
         getters.append(getter)
         new.append(value)
     changed = eqx.tree_at(lambda m: [g(m) for g in getters], vehicle, new)
@@ -131,8 +134,9 @@ def with_parameters(vehicle: eqx.Module, values: Mapping[str, ArrayLike]) -> eqx
     except ValueError as error:
         raise ValueError(f"setting {', '.join(map(repr, values))}: {error}") from None
     except eqx.EquinoxRuntimeError as error:  # a geometry that no longer assembles
-        raise ValueError(f"setting {', '.join(map(repr, values))}: "
-                         f"{runtime_message(error)}") from None
+        raise ValueError(
+            f"setting {', '.join(map(repr, values))}: {runtime_message(error)}"
+        ) from None
 
 
 class FreeParameter(eqx.Module):
@@ -194,8 +198,9 @@ class ParameterSpace(eqx.Module):
                 try:
                     lo, hi = (float(b) for b in bounds)
                 except (TypeError, ValueError):
-                    raise ValueError(f"bounds of {path!r} must be a pair (lo, hi) of numbers, "
-                                     f"got {bounds!r}") from None
+                    raise ValueError(
+                        f"bounds of {path!r} must be a pair (lo, hi) of numbers, got {bounds!r}"
+                    ) from None
                 if not lo < hi:
                     raise ValueError(f"bounds of {path!r} must satisfy lo < hi, got {bounds}")
                 if np.any(value <= lo) or np.any(value >= hi):
@@ -207,8 +212,9 @@ class ParameterSpace(eqx.Module):
                 transform = "linear"
             # Plain floats: the bounds are static (hashed by the compiled functions), so a
             # list or an array given by the user must not reach the module.
-            params.append(FreeParameter(path, transform, None if bounds is None else (lo, hi),
-                                        value))
+            params.append(
+                FreeParameter(path, transform, None if bounds is None else (lo, hi), value)
+            )
             sizes.append(int(value.size))
         if not params:
             raise ValueError("no free parameters given")

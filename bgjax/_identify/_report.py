@@ -20,13 +20,15 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
     """Parameter, start, fitted, 95 % interval, unit (and the truth, when known); then what
     the fit assumed (channels, weights, window, initial states, intervals) and how white the
     residuals it left are."""
-    head = ["parameter", "start", "fitted", "95% interval"] + (["truth"] if truth else []) + [
-        "unit"]
+    head = (
+        ["parameter", "start", "fitted", "95% interval"] + (["truth"] if truth else []) + ["unit"]
+    )
     rows = []
     for i, name in enumerate(result.labels):
         lo, hi = result.lower[i], result.upper[i]
-        interval = "not identifiable" if not math.isfinite(result.std[i]) else (
-            f"[{lo:.5g}, {hi:.5g}]")
+        interval = (
+            "not identifiable" if not math.isfinite(result.std[i]) else (f"[{lo:.5g}, {hi:.5g}]")
+        )
         row = [name, f"{result.start[i]:.5g}", f"{result.estimate[i]:.5g}", interval]
         if truth:
             row.append(f"{truth[name]:.5g}" if name in truth else "")
@@ -38,13 +40,21 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
         lines += ["", f"run {run}:"]
         channels = result.channels[i]
         w = [result.weights.get(c, 1.0) for c in channels]
-        weights = (f"{', '.join(channels)} (each over its RMS, equal weights)"
-                   if all(x == 1.0 for x in w) else
-                   ", ".join(f"{c} × {x:g}" for c, x in zip(channels, w)) + " (each over its RMS)")
-        window = f"from {result.warmup[i]:g} s (warm-up left out)" if result.warmup[i] else (
-            "the whole record")
-        band = "" if result.band is None else (
-            f", residual spectrum in {result.band[0]:g}–{result.band[1]:g} Hz")
+        weights = (
+            f"{', '.join(channels)} (each over its RMS, equal weights)"
+            if all(x == 1.0 for x in w)
+            else ", ".join(f"{c} × {x:g}" for c, x in zip(channels, w)) + " (each over its RMS)"
+        )
+        window = (
+            f"from {result.warmup[i]:g} s (warm-up left out)"
+            if result.warmup[i]
+            else ("the whole record")
+        )
+        band = (
+            ""
+            if result.band is None
+            else (f", residual spectrum in {result.band[0]:g}–{result.band[1]:g} Hz")
+        )
         lines.append(f"  loss: {weights}; {window}{band}")
         x0 = result.initial_states[i]
         method = result.initial_state_method[i]
@@ -56,10 +66,21 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
         white = result.whiteness[i]
         if white:
             lines.append("  residual whiteness (lag-1 autocorrelation, Ljung–Box p):")
-            lines += ["    " + x for x in _columns(["channel", "lag-1", "p", ""], [
-                [c, f"{w['lag1_autocorrelation']:.3f}", f"{w['ljung_box_p']:.3g}",
-                 "" if not w["ljung_box_p"] < 0.01 else "not white"]
-                for c, w in white.items()])]
+            lines += [
+                "    " + x
+                for x in _columns(
+                    ["channel", "lag-1", "p", ""],
+                    [
+                        [
+                            c,
+                            f"{w['lag1_autocorrelation']:.3f}",
+                            f"{w['ljung_box_p']:.3g}",
+                            "" if not w["ljung_box_p"] < 0.01 else "not white",
+                        ]
+                        for c, w in white.items()
+                    ],
+                )
+            ]
     return "\n".join(lines)
 
 
@@ -83,16 +104,28 @@ def _finite_or_none(x):
 def _record(result, units, truth, extra):
     return {
         "parameters": [
-            {"name": n, "start": float(s), "estimate": float(e), "std": _finite_or_none(sd),
-             "classical_std": _finite_or_none(c), "lower95": _finite_or_none(lo),
-             "upper95": _finite_or_none(hi), "unit": _unit(n, units),
-             **({"truth": float(truth[n])} if truth and n in truth else {})}
-            for n, s, e, sd, c, lo, hi in zip(result.labels, result.start, result.estimate,
-                                              result.std, result.classical_std, result.lower,
-                                              result.upper)
+            {
+                "name": n,
+                "start": float(s),
+                "estimate": float(e),
+                "std": _finite_or_none(sd),
+                "classical_std": _finite_or_none(c),
+                "lower95": _finite_or_none(lo),
+                "upper95": _finite_or_none(hi),
+                "unit": _unit(n, units),
+                **({"truth": float(truth[n])} if truth and n in truth else {}),
+            }
+            for n, s, e, sd, c, lo, hi in zip(
+                result.labels,
+                result.start,
+                result.estimate,
+                result.std,
+                result.classical_std,
+                result.lower,
+                result.upper,
+            )
         ],
-        "correlation": np.where(np.isfinite(result.correlation), result.correlation,
-                                None).tolist(),
+        "correlation": np.where(np.isfinite(result.correlation), result.correlation, None).tolist(),
         "unidentifiable": result.unidentifiable,
         "converged": result.converged,
         "reason": result.reason,
@@ -102,15 +135,20 @@ def _record(result, units, truth, extra):
         "intervals": result.covariance_method,
         "band_hz": None if result.band is None else list(result.band),
         "runs": [
-            {"name": name, "channels": list(result.channels[i]),
-             "weights": {c: result.weights.get(c, 1.0) for c in result.channels[i]},
-             "warmup_s": result.warmup[i],
-             "initial_state_method": result.initial_state_method[i],
-             "initial_state": None if result.initial_states[i] is None else dict(
-                 zip(result.state_names, (float(v) for v in result.initial_states[i]))),
-             "whiteness": {c: {k: _finite_or_none(v) if isinstance(v, float) else v
-                               for k, v in w.items()}
-                           for c, w in result.whiteness[i].items()}}
+            {
+                "name": name,
+                "channels": list(result.channels[i]),
+                "weights": {c: result.weights.get(c, 1.0) for c in result.channels[i]},
+                "warmup_s": result.warmup[i],
+                "initial_state_method": result.initial_state_method[i],
+                "initial_state": None
+                if result.initial_states[i] is None
+                else dict(zip(result.state_names, (float(v) for v in result.initial_states[i]))),
+                "whiteness": {
+                    c: {k: _finite_or_none(v) if isinstance(v, float) else v for k, v in w.items()}
+                    for c, w in result.whiteness[i].items()
+                },
+            }
             for i, name in enumerate(result.run_names)
         ],
         **extra,
@@ -129,8 +167,7 @@ def _plots(folder: Path, result, runs, simulated):
         dt = float(t[1] - t[0])
         freqs = np.fft.rfftfreq(t.size, dt)
         fig, ax = plt.subplots(figsize=(8, 3.5))
-        for name, meas, model in zip(run.channels, np.asarray(run.measured).T,
-                                     np.asarray(sim).T):
+        for name, meas, model in zip(run.channels, np.asarray(run.measured).T, np.asarray(sim).T):
             scale = np.sqrt(np.mean(meas**2))
             spec = np.abs(np.fft.rfft((meas - model) / scale)) / np.sqrt(t.size)
             ax.semilogy(freqs[1:], spec[1:], lw=0.8, label=name)
@@ -208,9 +245,17 @@ def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
     plt.close(fig)
 
 
-def write_fit_report(out: str | os.PathLike, result, runs, simulated, *, units: dict,
-                     truth: dict | None = None, force: bool = False,
-                     extra: dict | None = None) -> Path:
+def write_fit_report(
+    out: str | os.PathLike,
+    result,
+    runs,
+    simulated,
+    *,
+    units: dict,
+    truth: dict | None = None,
+    force: bool = False,
+    extra: dict | None = None,
+) -> Path:
     """Write a fit's report into the folder `out`, atomically: `result.json`, `table.txt`,
     the plots, and `vehicle.json`, the fitted vehicle as a vehicle file
     ([`bgjax.load_vehicle`][] reads it, e.g. to design from the fitted car).
@@ -230,13 +275,16 @@ def write_fit_report(out: str | os.PathLike, result, runs, simulated, *, units: 
 
     out = Path(out)
     if out.exists() and not force:
-        raise FileExistsError(f"output folder {out} exists; pass force=True (--force on the "
-                              "command line) to replace it")
+        raise FileExistsError(
+            f"output folder {out} exists; pass force=True (--force on the "
+            "command line) to replace it"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         (tmp / "result.json").write_text(
-            json.dumps(_record(result, units, truth, extra or {}), indent=2) + "\n")
+            json.dumps(_record(result, units, truth, extra or {}), indent=2) + "\n"
+        )
         (tmp / "table.txt").write_text(format_table(result, units, truth) + "\n")
         save_vehicle(tmp / "vehicle.json", result.model,
                      description="fitted by bgjax.fit")  # fmt: skip

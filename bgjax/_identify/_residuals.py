@@ -57,20 +57,25 @@ def check_simulate_options(model, options: dict) -> dict:
     """The simulate options for the model's simulation path, checked. The nonlinear-geometry
     half car takes [`bgjax.simulate_nonlinear`][]'s options (diffrax only)."""
     if "initial_state" in options:
-        raise ValueError("pass the initial state as fit(..., initial_state=...), not in "
-                         "simulate_options")
+        raise ValueError(
+            "pass the initial state as fit(..., initial_state=...), not in simulate_options"
+        )
     if not isinstance(model, NonlinearHalfCar):
         return options
     options = dict(options)
     method = options.pop("method", "auto")
     if method not in ("auto", "diffrax"):
-        raise ValueError(f"the nonlinear-geometry half car is simulated with diffrax; "
-                         f"simulate_options method={method!r} does not apply")
+        raise ValueError(
+            f"the nonlinear-geometry half car is simulated with diffrax; "
+            f"simulate_options method={method!r} does not apply"
+        )
     options.pop("scan", None)  # simulate() ignores it for this model too
     unknown = sorted(set(options) - set(_NONLINEAR_OPTIONS))
     if unknown:
-        raise ValueError(f"simulate_options {unknown} do not apply to the nonlinear-geometry "
-                         f"half car; it takes {list(_NONLINEAR_OPTIONS)}")
+        raise ValueError(
+            f"simulate_options {unknown} do not apply to the nonlinear-geometry "
+            f"half car; it takes {list(_NONLINEAR_OPTIONS)}"
+        )
     return options
 
 

@@ -295,13 +295,27 @@ def vehicle_transformers(
             chassis_rows.append((v_y if axis == "y" else v_z)[np.asarray(columns)])
             names.append(f"{c.name}.{port}")
         chassis_outputs += names
-        modules.append((f"suspension {c.name}", (*names, c.wheel), (f"suspension_{c.name}",),
-                        c.suspension.rate_row()[None, :]))
+        modules.append(
+            (
+                f"suspension {c.name}",
+                (*names, c.wheel),
+                (f"suspension_{c.name}",),
+                c.suspension.rate_row()[None, :],
+            )
+        )
     for c in corners:
-        modules.append((f"tyre {c.name}", (c.wheel, c.road), (f"tyre_{c.name}",),
-                        jnp.array([[-1.0, 1.0]])))
-    modules.insert(0, ("chassis", tuple(f"{d}_dot" for d in body), tuple(chassis_outputs),
-                       jnp.stack(chassis_rows)))
+        modules.append(
+            (f"tyre {c.name}", (c.wheel, c.road), (f"tyre_{c.name}",), jnp.array([[-1.0, 1.0]]))
+        )
+    modules.insert(
+        0,
+        (
+            "chassis",
+            tuple(f"{d}_dot" for d in body),
+            tuple(chassis_outputs),
+            jnp.stack(chassis_rows),
+        ),
+    )
     elements = tuple(f"suspension_{c.name}" for c in corners) + tuple(
         f"tyre_{c.name}" for c in corners
     )

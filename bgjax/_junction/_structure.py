@@ -53,8 +53,9 @@ class JunctionStructure(eqx.Module):
     def __check_init__(self):
         n = len(self.port_names)
         if self.matrix.shape != (n, n):
-            raise ValueError(f"structure matrix must be {n}x{n} for {n} ports, "
-                             f"got {self.matrix.shape}")
+            raise ValueError(
+                f"structure matrix must be {n}x{n} for {n} ports, got {self.matrix.shape}"
+            )
         if len(self.port_kinds) != n:
             raise ValueError("one kind per port is needed")
         if len(set(self.port_names)) != n:
@@ -88,8 +89,12 @@ class JunctionStructure(eqx.Module):
                 f"inconsistent transformer shapes: T {t.shape}, T_road {tr.shape}, E {e.shape}"
             )
         sizes = dict(coordinates=n_q, elements=n_e, road_inputs=n_r, force_inputs=n_f)
-        names = dict(coordinates=coordinates, elements=elements, road_inputs=road_inputs,
-                     force_inputs=force_inputs)
+        names = dict(
+            coordinates=coordinates,
+            elements=elements,
+            road_inputs=road_inputs,
+            force_inputs=force_inputs,
+        )
         for key, n in sizes.items():
             if len(names[key]) != n:
                 raise ValueError(f"{key}: {len(names[key])} names for {n} entries")

@@ -109,7 +109,10 @@ def _unpack(pose):
 def _lower_arm(pose):  # Φ_SE (4.19): (v_Ey, v_Ez, v_Gz) -> (v_Gy, ω_h)
     s, st, check = _unpack(pose)
     c = rigid_body_constraint(
-        s.r4 * _unit(st.beta5), ("v_Gy", "w_h"), points=("E", "G"), planar=True,
+        s.r4 * _unit(st.beta5),
+        ("v_Gy", "w_h"),
+        points=("E", "G"),
+        planar=True,
         angular_velocity="w_h",
     )
     return c.kinematic_matrix(check=check)
@@ -118,7 +121,10 @@ def _lower_arm(pose):  # Φ_SE (4.19): (v_Ey, v_Ez, v_Gz) -> (v_Gy, ω_h)
 def _damper_mount(pose):  # Φ_D (4.20): (v_Ey, v_Ez, ω_h) -> (v_Dy, v_Dz)
     s, st, check = _unpack(pose)
     c = rigid_body_constraint(
-        s.r1 * _unit(st.beta5), ("v_Dy", "v_Dz"), points=("E", "D"), planar=True,
+        s.r1 * _unit(st.beta5),
+        ("v_Dy", "v_Dz"),
+        points=("E", "D"),
+        planar=True,
         angular_velocity="w_h",
     )
     return c.kinematic_matrix(check=check)
@@ -133,7 +139,10 @@ def _telescopic_column(pose):  # Φ_CT: (v_Ly, v_Lz, v_Dy, v_Dz) -> (β̇1, ω_s
 def _upper_arm(pose):  # Φ_BS: (v_Jy, v_Jz, v_Bz) -> (v_By, ω_b)
     s, st, check = _unpack(pose)
     c = rigid_body_constraint(
-        s.r5 * _unit(st.beta7), ("v_By", "w_b"), points=("J", "B"), planar=True,
+        s.r5 * _unit(st.beta7),
+        ("v_By", "w_b"),
+        points=("J", "B"),
+        planar=True,
         angular_velocity="w_b",
     )
     return c.kinematic_matrix(check=check)
@@ -143,8 +152,12 @@ def _kingpin(pose):  # Φ_PM: (v_Rz, v_By, v_Gy) -> (v_Bz, v_Gz, v_Ry, ω_k)
     s, st, check = _unpack(pose)
     offsets = jnp.stack([s.r8 * _unit(st.beta8), s.r7 * _unit(st.beta8 + s.rho4)])
     c = rigid_body_constraint(
-        offsets, ("v_Bz", "v_Gz", "v_Ry", "w_k"), points=("G", "B", "R"), planar=True,
-        angular_velocity="w_k", inputs=("v_Rz", "v_By", "v_Gy"),
+        offsets,
+        ("v_Bz", "v_Gz", "v_Ry", "w_k"),
+        points=("G", "B", "R"),
+        planar=True,
+        angular_velocity="w_k",
+        inputs=("v_Rz", "v_By", "v_Gy"),
     )
     return c.kinematic_matrix(check=check)
 
@@ -326,8 +339,14 @@ class DoubleWishbone(eqx.Module):
             raise ValueError(f"rho4 must be a scalar angle, got shape {jnp.shape(self.rho4)}")
 
     def _lengths(self):
-        return {"r1": self.r1, "r2": self.r2, "r4": self.r4, "r5": self.r5, "r7": self.r7,
-                "r8": self.r8}
+        return {
+            "r1": self.r1,
+            "r2": self.r2,
+            "r4": self.r4,
+            "r5": self.r5,
+            "r7": self.r7,
+            "r8": self.r8,
+        }
 
     def lower_swing_axle(self) -> SwingAxle:
         """The swing axle left when the upper arm and kingpin are removed (4.45–4.46)."""

@@ -37,8 +37,13 @@ from ._half_car import HalfCar
 from ._nonlinear_half_car import NonlinearHalfCar
 from ._quarter_car import QuarterCar
 
-__all__ = ["VEHICLE_FILE_VERSION", "VehicleFileError", "load_vehicle", "save_vehicle",
-           "vehicle_to_json"]
+__all__ = [
+    "VEHICLE_FILE_VERSION",
+    "VehicleFileError",
+    "load_vehicle",
+    "save_vehicle",
+    "vehicle_to_json",
+]
 
 VEHICLE_FILE_VERSION = 1
 _TOP_KEYS = ("format_version", "model", "description", "parameters")
@@ -83,15 +88,19 @@ def _scalars(check, unit, **meanings):
 
 
 _SWING_AXLE = {
-    "r1": _Field("m", "arm pivot E to the damper's lower mount D, along the arm",
-                 check="positive"),
-    "r2": _Field("m", "the damper column's length offset: L to D is beta1 + r2 long",
-                 check="positive"),
+    "r1": _Field("m", "arm pivot E to the damper's lower mount D, along the arm", check="positive"),
+    "r2": _Field(
+        "m", "the damper column's length offset: L to D is beta1 + r2 long", check="positive"
+    ),
     "r4": _Field("m", "arm length, pivot E to the wheel point G", check="positive"),
 }
 
-_CORNER_MODULES = (DirectSuspension, SwingAxleSuspension, DoubleWishboneSuspension,
-                   SwingArmSuspension)
+_CORNER_MODULES = (
+    DirectSuspension,
+    SwingAxleSuspension,
+    DoubleWishboneSuspension,
+    SwingArmSuspension,
+)
 
 _SPECS: dict[type, dict[str, _Field]] = {
     QuarterCar: {
@@ -104,70 +113,132 @@ _SPECS: dict[type, dict[str, _Field]] = {
     },
     HalfCar: {
         "m": _Field("kg", "sprung mass", check="positive"),
-        "J": _Field("kg m^2", "roll moment of inertia of the sprung mass about its CM",
-                    check="positive"),
-        **_scalars("positive", "kg", m_1="right wheel (unsprung) mass",
-                   m_2="left wheel (unsprung) mass"),
-        **_scalars("positive", "N/m", k_1="right spring stiffness, along the spring-damper axis",
-                   k_2="left spring stiffness, along the spring-damper axis"),
-        **_scalars("non-negative", "N s/m", b_1="right damping, along the spring-damper axis",
-                   b_2="left damping, along the spring-damper axis"),
-        **_scalars("positive", "N/m", k_p1="right tyre vertical stiffness",
-                   k_p2="left tyre vertical stiffness"),
-        **_scalars("non-negative", "N s/m", b_p1="right tyre vertical damping",
-                   b_p2="left tyre vertical damping"),
+        "J": _Field(
+            "kg m^2", "roll moment of inertia of the sprung mass about its CM", check="positive"
+        ),
+        **_scalars(
+            "positive", "kg", m_1="right wheel (unsprung) mass", m_2="left wheel (unsprung) mass"
+        ),
+        **_scalars(
+            "positive",
+            "N/m",
+            k_1="right spring stiffness, along the spring-damper axis",
+            k_2="left spring stiffness, along the spring-damper axis",
+        ),
+        **_scalars(
+            "non-negative",
+            "N s/m",
+            b_1="right damping, along the spring-damper axis",
+            b_2="left damping, along the spring-damper axis",
+        ),
+        **_scalars(
+            "positive",
+            "N/m",
+            k_p1="right tyre vertical stiffness",
+            k_p2="left tyre vertical stiffness",
+        ),
+        **_scalars(
+            "non-negative",
+            "N s/m",
+            b_p1="right tyre vertical damping",
+            b_p2="left tyre vertical damping",
+        ),
         "alpha": _Field("rad", "angle of the spring-damper axis to the horizontal"),
         "l": _Field("m", "swing-arm length, pivot to wheel", check="positive"),
         "l_m": _Field("m", "swing-arm pivot to the spring's lower mount", check="positive"),
-        "l_s": _Field("m", "lateral distance, CM to the spring's upper anchor",
-                      check="non-negative"),
+        "l_s": _Field(
+            "m", "lateral distance, CM to the spring's upper anchor", check="non-negative"
+        ),
         "l_i": _Field("m", "lateral distance, CM to the swing-arm pivot", check="non-negative"),
     },
     FullCar: {
         "m_s": _Field("kg", "sprung mass", check="positive"),
-        "I_xx": _Field("kg m^2", "roll moment of inertia of the sprung mass about its CM",
-                       check="positive"),
-        "I_yy": _Field("kg m^2", "pitch moment of inertia of the sprung mass about its CM",
-                       check="positive"),
-        "m_u": _Field("kg", "unsprung (wheel) mass, per corner FL, FR, RL, RR", "corners",
-                      "positive"),
-        "k_s": _Field("N/m", "suspension stiffness along the module's spring-damper axis, "
-                      "per corner", "corners", "positive"),
-        "b_s": _Field("N s/m", "suspension damping along the module's spring-damper axis, "
-                      "per corner", "corners", "non-negative"),
+        "I_xx": _Field(
+            "kg m^2", "roll moment of inertia of the sprung mass about its CM", check="positive"
+        ),
+        "I_yy": _Field(
+            "kg m^2", "pitch moment of inertia of the sprung mass about its CM", check="positive"
+        ),
+        "m_u": _Field(
+            "kg", "unsprung (wheel) mass, per corner FL, FR, RL, RR", "corners", "positive"
+        ),
+        "k_s": _Field(
+            "N/m",
+            "suspension stiffness along the module's spring-damper axis, per corner",
+            "corners",
+            "positive",
+        ),
+        "b_s": _Field(
+            "N s/m",
+            "suspension damping along the module's spring-damper axis, per corner",
+            "corners",
+            "non-negative",
+        ),
         "k_t": _Field("N/m", "tyre vertical stiffness, per corner", "corners", "positive"),
         "b_t": _Field("N s/m", "tyre vertical damping, per corner", "corners", "non-negative"),
         "a": _Field("m", "CM to the front axle, along the car", check="positive"),
         "b": _Field("m", "CM to the rear axle, along the car", check="positive"),
         "t_f": _Field("m", "front track width (full width)", check="positive"),
         "t_r": _Field("m", "rear track width (full width)", check="positive"),
-        "suspensions": _Field("", "the suspension module of each corner FL, FR, RL, RR",
-                              "corner modules", types=_CORNER_MODULES, optional=True),
+        "suspensions": _Field(
+            "",
+            "the suspension module of each corner FL, FR, RL, RR",
+            "corner modules",
+            types=_CORNER_MODULES,
+            optional=True,
+        ),
     },
     NonlinearHalfCar: {
         "geometry": _Field("", "the swing axle both sides share", "module", types=(SwingAxle,)),
-        "L": _Field("m", "right damper top (y, z) from the CM at the static pose (mirrored "
-                    "for the left)", "point"),
-        "E": _Field("m", "right swing-arm pivot (y, z) from the CM at the static pose "
-                    "(mirrored for the left)", "point"),
+        "L": _Field(
+            "m",
+            "right damper top (y, z) from the CM at the static pose (mirrored for the left)",
+            "point",
+        ),
+        "E": _Field(
+            "m",
+            "right swing-arm pivot (y, z) from the CM at the static pose (mirrored for the left)",
+            "point",
+        ),
         "m": _Field("kg", "sprung mass", check="positive"),
-        "J": _Field("kg m^2", "roll moment of inertia of the sprung mass about its CM",
-                    check="positive"),
-        **_scalars("positive", "kg", m_1="right wheel (unsprung) mass",
-                   m_2="left wheel (unsprung) mass"),
-        **_scalars("positive", "N/m", k_1="right spring stiffness, along the damper column",
-                   k_2="left spring stiffness, along the damper column"),
-        **_scalars("non-negative", "N s/m", b_1="right damping, along the damper column",
-                   b_2="left damping, along the damper column"),
-        **_scalars("positive", "N/m", k_p1="right tyre vertical stiffness",
-                   k_p2="left tyre vertical stiffness"),
-        **_scalars("non-negative", "N s/m", b_p1="right tyre vertical damping",
-                   b_p2="left tyre vertical damping"),
+        "J": _Field(
+            "kg m^2", "roll moment of inertia of the sprung mass about its CM", check="positive"
+        ),
+        **_scalars(
+            "positive", "kg", m_1="right wheel (unsprung) mass", m_2="left wheel (unsprung) mass"
+        ),
+        **_scalars(
+            "positive",
+            "N/m",
+            k_1="right spring stiffness, along the damper column",
+            k_2="left spring stiffness, along the damper column",
+        ),
+        **_scalars(
+            "non-negative",
+            "N s/m",
+            b_1="right damping, along the damper column",
+            b_2="left damping, along the damper column",
+        ),
+        **_scalars(
+            "positive",
+            "N/m",
+            k_p1="right tyre vertical stiffness",
+            k_p2="left tyre vertical stiffness",
+        ),
+        **_scalars(
+            "non-negative",
+            "N s/m",
+            b_p1="right tyre vertical damping",
+            b_p2="left tyre vertical damping",
+        ),
         "g": _Field("m/s^2", "gravitational acceleration", check="non-negative", optional=True),
     },
     DirectSuspension: {
-        "motion_ratio": _Field("1", "spring travel per wheel travel (1: the spring-damper "
-                               "acts vertically at the wheel)", optional=True),
+        "motion_ratio": _Field(
+            "1",
+            "spring travel per wheel travel (1: the spring-damper acts vertically at the wheel)",
+            optional=True,
+        ),
     },
     SwingAxleSuspension: {
         "geometry": _Field("", "the swing axle's link lengths", "module", types=(SwingAxle,)),
@@ -176,15 +247,24 @@ _SPECS: dict[type, dict[str, _Field]] = {
         "G_z": _Field("m", "static height of the wheel point G from the CM"),
     },
     DoubleWishboneSuspension: {
-        "geometry": _Field("", "the double wishbone's link lengths and kingpin angle",
-                           "module", types=(DoubleWishbone,)),
+        "geometry": _Field(
+            "",
+            "the double wishbone's link lengths and kingpin angle",
+            "module",
+            types=(DoubleWishbone,),
+        ),
         "J": _Field("m", "upper arm's chassis pivot (y outboard, z) from the CM", "point"),
         "L": _Field("m", "damper top (y outboard, z) from the CM", "point"),
         "E": _Field("m", "lower arm's chassis pivot (y outboard, z) from the CM", "point"),
         "R_z": _Field("m", "static height of the wheel point R from the CM"),
-        "guess": _Field("rad", "start (beta5, beta7, beta8) of the assembly's Newton solve, "
-                        "which picks the branch; null: the default (kingpin upright, arms "
-                        "outboard)", "angles", optional=True),
+        "guess": _Field(
+            "rad",
+            "start (beta5, beta7, beta8) of the assembly's Newton solve, "
+            "which picks the branch; null: the default (kingpin upright, arms "
+            "outboard)",
+            "angles",
+            optional=True,
+        ),
     },
     SwingArmSuspension: {  # the module checks only what its row needs (the half car more)
         "alpha": _Field("rad", "angle of the spring-damper axis to the horizontal"),
@@ -197,8 +277,11 @@ _SPECS: dict[type, dict[str, _Field]] = {
     DoubleWishbone: {
         **_SWING_AXLE,
         "r5": _Field("m", "upper arm length, J to B", check="positive"),
-        "r7": _Field("m", "kingpin point G to the wheel point R (0: R at the lower ball joint)",
-                     check="non-negative"),
+        "r7": _Field(
+            "m",
+            "kingpin point G to the wheel point R (0: R at the lower ball joint)",
+            check="non-negative",
+        ),
         "r8": _Field("m", "kingpin length, G to B", check="positive"),
         "rho4": _Field("rad", "angle of G to R from the kingpin axis G to B"),
     },
@@ -206,8 +289,10 @@ _SPECS: dict[type, dict[str, _Field]] = {
 
 #: The models a vehicle file may hold, by the name the file gives (`"model"`).
 _MODELS = {cls.__name__: cls for cls in (QuarterCar, HalfCar, FullCar, NonlinearHalfCar)}
-_SHAPES = {"point": (2, "a list of 2 numbers (y, z)"),
-           "angles": (3, "a list of 3 numbers (beta5, beta7, beta8)")}
+_SHAPES = {
+    "point": (2, "a list of 2 numbers (y, z)"),
+    "angles": (3, "a list of 3 numbers (beta5, beta7, beta8)"),
+}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -321,8 +406,12 @@ def _encode(module, prefix: str) -> dict[str, Any]:
 
 def _encode_module(module, field: _Field, key: str) -> dict[str, Any]:
     if type(module) not in field.types:
-        raise VehicleFileError("", f"a {type(module).__name__} is not a module a vehicle file "
-                               f"holds here; it holds {_names(field.types)}", key=key)
+        raise VehicleFileError(
+            "",
+            f"a {type(module).__name__} is not a module a vehicle file "
+            f"holds here; it holds {_names(field.types)}",
+            key=key,
+        )
     return {"type": type(module).__name__, **_encode(module, key + ".")}
 
 
@@ -376,11 +465,13 @@ def load_vehicle(path: str | os.PathLike) -> eqx.Module:
         try:
             record = json.loads(text, object_pairs_hook=_no_repeats)
         except _RepeatedKey as error:
-            raise VehicleFileError(path, "the key appears twice in one object",
-                                   key=error.key) from None
+            raise VehicleFileError(
+                path, "the key appears twice in one object", key=error.key
+            ) from None
         except json.JSONDecodeError as error:
-            raise VehicleFileError(path, f"not valid JSON: {error.msg} (line {error.lineno}, "
-                                   f"column {error.colno})") from None
+            raise VehicleFileError(
+                path, f"not valid JSON: {error.msg} (line {error.lineno}, column {error.colno})"
+            ) from None
     return _decode_record(record, path)
 
 
@@ -400,30 +491,41 @@ def _no_repeats(pairs):
 
 def _decode_record(record, path):
     if not isinstance(record, dict):
-        raise VehicleFileError(path, 'a vehicle file holds one object {"model": ..., '
-                               '"parameters": {...}}')
+        raise VehicleFileError(
+            path, 'a vehicle file holds one object {"model": ..., "parameters": {...}}'
+        )
     unknown = [key for key in record if key not in _TOP_KEYS]
     if unknown:
-        raise VehicleFileError(path, f"unknown key; the keys of a vehicle file are "
-                               f"{_quoted(_TOP_KEYS)}", key=unknown[0])
+        raise VehicleFileError(
+            path,
+            f"unknown key; the keys of a vehicle file are {_quoted(_TOP_KEYS)}",
+            key=unknown[0],
+        )
     version = record.get("format_version", VEHICLE_FILE_VERSION)
     if isinstance(version, bool) or version != VEHICLE_FILE_VERSION:
-        raise VehicleFileError(path, f"format version {version!r} is not supported (this is "
-                               f"{VEHICLE_FILE_VERSION})", key="format_version")
+        raise VehicleFileError(
+            path,
+            f"format version {version!r} is not supported (this is {VEHICLE_FILE_VERSION})",
+            key="format_version",
+        )
     if not isinstance(record.get("description", ""), str):
         raise VehicleFileError(path, "must be text", key="description")
     for key in ("model", "parameters"):
         if key not in record:
-            raise VehicleFileError(path, f"missing; a vehicle file names its model (one of "
-                                   f"{_quoted(_MODELS)}) and gives its parameters", key=key)
+            raise VehicleFileError(
+                path,
+                f"missing; a vehicle file names its model (one of "
+                f"{_quoted(_MODELS)}) and gives its parameters",
+                key=key,
+            )
     model = record["model"]
     if not isinstance(model, str) or model not in _MODELS:
-        raise VehicleFileError(path, f"unknown model {model!r}; one of {_quoted(_MODELS)}",
-                               key="model")
+        raise VehicleFileError(
+            path, f"unknown model {model!r}; one of {_quoted(_MODELS)}", key="model"
+        )
     parameters = record["parameters"]
     if not isinstance(parameters, dict):
-        raise VehicleFileError(path, 'must be an object {"name": value, ...}',
-                               key="parameters")
+        raise VehicleFileError(path, 'must be an object {"name": value, ...}', key="parameters")
     return _decode(_MODELS[model], parameters, "", path)
 
 
@@ -432,16 +534,20 @@ def _decode(cls, data: dict, prefix: str, path):
     where = prefix.rstrip(".") or None
     unknown = [key for key in data if key not in spec and not (prefix and key == "type")]
     if unknown:
-        raise VehicleFileError(path, f"not a parameter of {cls.__name__}; its parameters are "
-                               f"{', '.join(spec)}", key=prefix + unknown[0])
+        raise VehicleFileError(
+            path,
+            f"not a parameter of {cls.__name__}; its parameters are {', '.join(spec)}",
+            key=prefix + unknown[0],
+        )
     kwargs = {}
     for name, field in spec.items():
         key = prefix + name
         if name not in data or (data[name] is None and field.shape == "corner modules"):
             if field.optional:
                 continue
-            raise VehicleFileError(path, f"missing; {cls.__name__} needs {name} ("
-                                   f"{_described(field)})", key=key)
+            raise VehicleFileError(
+                path, f"missing; {cls.__name__} needs {name} ({_described(field)})", key=key
+            )
         raw = data[name]
         if field.shape == "module":
             kwargs[name] = _decode_module(raw, field, key, path)
@@ -454,8 +560,9 @@ def _decode(cls, data: dict, prefix: str, path):
     except ValueError as error:  # a check across fields, made by the module itself
         raise VehicleFileError(path, str(error), key=where) from None
     except eqx.EquinoxRuntimeError as error:  # its geometry does not assemble
-        raise VehicleFileError(path, f"cannot be assembled at its static pose: "
-                               f"{runtime_message(error)}", key=where) from None
+        raise VehicleFileError(
+            path, f"cannot be assembled at its static pose: {runtime_message(error)}", key=where
+        ) from None
     if isinstance(module, _CORNER_MODULES):
         _check_assembles(module, where, path)
     return module
@@ -463,22 +570,32 @@ def _decode(cls, data: dict, prefix: str, path):
 
 def _decode_module(raw, field: _Field, key: str, path):
     if not isinstance(raw, dict):
-        raise VehicleFileError(path, f'must be an object {{"type": ..., ...}}: one of '
-                               f"{_names(field.types)} with its parameters", key=key)
+        raise VehicleFileError(
+            path,
+            f'must be an object {{"type": ..., ...}}: one of '
+            f"{_names(field.types)} with its parameters",
+            key=key,
+        )
     if "type" not in raw:
         raise VehicleFileError(path, f"missing 'type': one of {_names(field.types)}", key=key)
     by_name = {cls.__name__: cls for cls in field.types}
     if not isinstance(raw["type"], str) or raw["type"] not in by_name:
-        raise VehicleFileError(path, f"unknown module {raw['type']!r} here; one of "
-                               f"{_names(field.types)}", key=f"{key}.type")
+        raise VehicleFileError(
+            path,
+            f"unknown module {raw['type']!r} here; one of {_names(field.types)}",
+            key=f"{key}.type",
+        )
     return _decode(by_name[raw["type"]], raw, key + ".", path)
 
 
 def _decode_corners(raw, field: _Field, key: str, path):
     if not isinstance(raw, dict) or set(raw) != set(CORNERS):
         got = f"keys {_quoted(raw)}" if isinstance(raw, dict) else f"{type(raw).__name__}"
-        raise VehicleFileError(path, f"must map each corner {_quoted(CORNERS)} to its "
-                               f"suspension module, got {got}", key=key)
+        raise VehicleFileError(
+            path,
+            f"must map each corner {_quoted(CORNERS)} to its suspension module, got {got}",
+            key=key,
+        )
     return tuple(_decode_module(raw[c], field, f"{key}.{c}", path) for c in CORNERS)
 
 
@@ -486,14 +603,21 @@ def _value(raw, field: _Field, key: str, path):
     if isinstance(raw, dict):
         unknown = [k for k in raw if k not in _ENTRY_KEYS]
         if unknown:
-            raise VehicleFileError(path, f"unknown entry key {unknown[0]!r}; an entry holds "
-                                   f"{_quoted(_ENTRY_KEYS)}", key=key)
+            raise VehicleFileError(
+                path,
+                f"unknown entry key {unknown[0]!r}; an entry holds {_quoted(_ENTRY_KEYS)}",
+                key=key,
+            )
         if "value" not in raw:
             raise VehicleFileError(path, "the entry has no 'value'", key=key)
         unit = raw.get("unit", field.unit)
         if unit != field.unit:
-            raise VehicleFileError(path, f"unit {unit!r} is not the parameter's: values are in "
-                                   f"SI units, here {field.unit!r}", key=key)
+            raise VehicleFileError(
+                path,
+                f"unit {unit!r} is not the parameter's: values are in "
+                f"SI units, here {field.unit!r}",
+                key=key,
+            )
         if not isinstance(raw.get("meaning", ""), str):
             raise VehicleFileError(path, "the entry's 'meaning' must be text", key=key)
         raw = raw["value"]
@@ -505,8 +629,12 @@ def _value(raw, field: _Field, key: str, path):
         if _is_number(raw):  # the same at every corner
             return as_float(_checked(_number(raw, raw, key, path), raw, field, key, path))
         if not (isinstance(raw, list) and len(raw) == len(CORNERS)):
-            raise VehicleFileError(path, f"must be a number or a list of 4 numbers, one per "
-                                   f"corner {', '.join(CORNERS)}, got {_shown(raw)}", key=key)
+            raise VehicleFileError(
+                path,
+                f"must be a number or a list of 4 numbers, one per "
+                f"corner {', '.join(CORNERS)}, got {_shown(raw)}",
+                key=key,
+            )
         values = [_number(x, raw, key, path) for x in raw]
         return as_float([_checked(v, raw, field, key, path, i) for i, v in enumerate(values)])
     size, wanted = _SHAPES[field.shape]
@@ -527,8 +655,11 @@ def _number(x, raw, key: str, path) -> float:
     try:
         value = float(x)
     except OverflowError:
-        raise VehicleFileError(path, f"must be finite, got an integer of {len(str(abs(x)))} "
-                               "digits, beyond the float range", key=key) from None
+        raise VehicleFileError(
+            path,
+            f"must be finite, got an integer of {len(str(abs(x)))} digits, beyond the float range",
+            key=key,
+        ) from None
     if not math.isfinite(value):
         raise VehicleFileError(path, f"must be finite, got {_shown(raw)}", key=key)
     return value
@@ -548,11 +679,16 @@ def _check_assembles(module, key: str | None, path) -> None:
     try:
         row = np.asarray(module.rate_row())
     except eqx.EquinoxRuntimeError as error:
-        raise VehicleFileError(path, f"cannot be assembled at its static pose: "
-                               f"{runtime_message(error)}", key=key) from None
+        raise VehicleFileError(
+            path, f"cannot be assembled at its static pose: {runtime_message(error)}", key=key
+        ) from None
     if not np.all(np.isfinite(row)):
-        raise VehicleFileError(path, "cannot be assembled at its static pose: its "
-                               "spring-damper row is not finite (a singular pose)", key=key)
+        raise VehicleFileError(
+            path,
+            "cannot be assembled at its static pose: its "
+            "spring-damper row is not finite (a singular pose)",
+            key=key,
+        )
 
 
 def runtime_message(error: BaseException) -> str:

@@ -142,10 +142,14 @@ class FullCar(AbstractLinearVehicle):
 
     def _value_checks(self):
         positive = ("m_s", "I_xx", "I_yy", "m_u", "k_s", "k_t", "a", "b", "t_f", "t_r")
-        checks = [(name, _not_positive(getattr(self, name)), f"{name} must be positive")
-                  for name in positive]
-        checks += [(name, _negative(getattr(self, name)), f"{name} must be non-negative")
-                   for name in ("b_s", "b_t")]
+        checks = [
+            (name, _not_positive(getattr(self, name)), f"{name} must be positive")
+            for name in positive
+        ]
+        checks += [
+            (name, _negative(getattr(self, name)), f"{name} must be non-negative")
+            for name in ("b_s", "b_t")
+        ]
         return checks
 
     def corner_positions(self) -> tuple[Float[Array, " 4"], Float[Array, " 4"]]:
@@ -160,15 +164,23 @@ class FullCar(AbstractLinearVehicle):
         tyres ([`bgjax.vehicle_transformers`][])."""
         x, y = self.corner_positions()
         corners = [
-            Corner(c, self.suspensions[i], x[i], jnp.abs(y[i]), 1 if i % 2 else -1,
-                   f"wheel_{c}_dot", f"road_{c}_dot")
+            Corner(
+                c,
+                self.suspensions[i],
+                x[i],
+                jnp.abs(y[i]),
+                1 if i % 2 else -1,
+                f"wheel_{c}_dot",
+                f"road_{c}_dot",
+            )
             for i, c in enumerate(CORNERS)
         ]
         independent = tuple(f"{q}_dot" for q in self.coordinates) + tuple(
             f"road_{c}_dot" for c in CORNERS
         )
-        return vehicle_transformers(corners, body=("heave", "roll", "pitch"),
-                                    independent=independent)
+        return vehicle_transformers(
+            corners, body=("heave", "roll", "pitch"), independent=independent
+        )
 
     coordinates = ("heave", "roll", "pitch") + tuple(f"wheel_{c}" for c in CORNERS)
 
@@ -206,8 +218,10 @@ class FullCar(AbstractLinearVehicle):
             AccelerationOutput("roll_acceleration", body_axes[1]),
             AccelerationOutput("pitch_acceleration", body_axes[2]),
         ]
-        outputs += [AccelerationOutput(f"sprung_acceleration_{c}", body_rows[i])
-                    for i, c in enumerate(CORNERS)]
+        outputs += [
+            AccelerationOutput(f"sprung_acceleration_{c}", body_rows[i])
+            for i, c in enumerate(CORNERS)
+        ]
         outputs += [
             DisplacementOutput(f"suspension_deflection_{c}", wheel_rows[i] - body_rows[i])
             for i, c in enumerate(CORNERS)

@@ -90,14 +90,17 @@ class HalfCar(AbstractLinearVehicle):
 
     def _value_checks(self):
         checks = [(n, ~(getattr(self, n) > 0), f"{n} must be positive") for n in _POSITIVE]
-        checks += [(n, ~(getattr(self, n) >= 0), f"{n} must be non-negative")
-                   for n in _NON_NEGATIVE]
-        checks.append((
-            "alpha",
-            ~(jnp.abs(jnp.sin(self.alpha)) > _MIN_SIN_ALPHA),
-            "alpha makes the spring-damper axis horizontal (sin(alpha) = 0): the suspension "
-            "transformer is singular and cannot carry the body",
-        ))
+        checks += [
+            (n, ~(getattr(self, n) >= 0), f"{n} must be non-negative") for n in _NON_NEGATIVE
+        ]
+        checks.append(
+            (
+                "alpha",
+                ~(jnp.abs(jnp.sin(self.alpha)) > _MIN_SIN_ALPHA),
+                "alpha makes the spring-damper axis horizontal (sin(alpha) = 0): the suspension "
+                "transformer is singular and cannot carry the body",
+            )
+        )
         return checks
 
     @classmethod
@@ -162,13 +165,17 @@ class HalfCar(AbstractLinearVehicle):
             AccelerationOutput("roll_acceleration", jnp.array([0.0, 1.0, 0.0, 0.0])),
         ]
         for j, side in ((1, 1.0), (2, -1.0)):
-            outputs.append(AccelerationOutput(
-                f"sprung_acceleration_{j}",
-                jnp.stack([jnp.ones_like(wheel_y), side * wheel_y, 0.0 * wheel_y,
-                           0.0 * wheel_y]),
-            ))
-        outputs += [ElementDeflectionOutput(f"suspension_deflection_{j}", f"suspension_{j}")
-                    for j in (1, 2)]
+            outputs.append(
+                AccelerationOutput(
+                    f"sprung_acceleration_{j}",
+                    jnp.stack(
+                        [jnp.ones_like(wheel_y), side * wheel_y, 0.0 * wheel_y, 0.0 * wheel_y]
+                    ),
+                )
+            )
+        outputs += [
+            ElementDeflectionOutput(f"suspension_deflection_{j}", f"suspension_{j}") for j in (1, 2)
+        ]
         outputs += [ElementForceOutput(f"tyre_load_{j}", f"tyre_{j}") for j in (1, 2)]
         return LinearRideModel(
             mass=jnp.diag(jnp.stack([car.m, car.J, car.m_1, car.m_2])),

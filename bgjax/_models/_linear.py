@@ -357,15 +357,14 @@ class LinearRideModel(eqx.Module):
                 )
         if self.force_input.ndim != 2 or self.force_input.shape[0] != n_q:
             raise ValueError(
-                f"force_input must have shape ({n_q}, n_force_inputs), "
-                f"got {self.force_input.shape}"
+                f"force_input must have shape ({n_q}, n_force_inputs), got {self.force_input.shape}"
             )
         _check_names(self.coordinates, n_q, "coordinates", "mass")
         _check_names(self.elements, n_e, "elements", "transformer")
-        _check_names(self.road_inputs, self.road_transformer.shape[1], "road_inputs",
-                     "road_transformer")
-        _check_names(self.force_inputs, self.force_input.shape[1], "force_inputs",
-                     "force_input")
+        _check_names(
+            self.road_inputs, self.road_transformer.shape[1], "road_inputs", "road_transformer"
+        )
+        _check_names(self.force_inputs, self.force_input.shape[1], "force_inputs", "force_input")
         for channel in self.outputs:
             if not isinstance(channel, AbstractOutputChannel):
                 raise ValueError(f"outputs must be output channels, got {type(channel)}")
@@ -381,8 +380,11 @@ class LinearRideModel(eqx.Module):
         asymmetric = jnp.max(jnp.abs(mass - mass.T)) > 1e-12 * scale
         not_definite = jnp.any(jnp.isnan(jnp.linalg.cholesky(0.5 * (mass + mass.T))))
         return [
-            ("mass", _not_positive(jnp.diagonal(mass)),
-             "mass matrix diagonal entries (masses and inertias) must be positive"),
+            (
+                "mass",
+                _not_positive(jnp.diagonal(mass)),
+                "mass matrix diagonal entries (masses and inertias) must be positive",
+            ),
             ("mass", asymmetric, "mass matrix must be symmetric"),
             ("mass", not_definite, "mass matrix must be positive definite"),
             ("stiffness", _not_positive(self.stiffness), "element stiffnesses must be positive"),
@@ -422,8 +424,9 @@ class LinearRideModel(eqx.Module):
         )
 
     @eqx.filter_jit
-    def mbk(self) -> tuple[Float[Array, "n_q n_q"], Float[Array, "n_q n_q"],
-                           Float[Array, "n_q n_q"]]:
+    def mbk(
+        self,
+    ) -> tuple[Float[Array, "n_q n_q"], Float[Array, "n_q n_q"], Float[Array, "n_q n_q"]]:
         """The mass, damping and stiffness matrices (seed eqs. 4.54–4.55).
 
         **Returns:** `(M, B, K)` with `B = Tᵀ diag(b) T` and `K = Tᵀ diag(k) T`, each of
@@ -439,8 +442,9 @@ class LinearRideModel(eqx.Module):
         return self.mass, _symmetric(damping), _symmetric(stiffness)
 
     @eqx.filter_jit
-    def input_matrices(self) -> tuple[Float[Array, "n_q n_f"], Float[Array, "n_q n_r"],
-                                      Float[Array, "n_q n_r"]]:
+    def input_matrices(
+        self,
+    ) -> tuple[Float[Array, "n_q n_f"], Float[Array, "n_q n_r"], Float[Array, "n_q n_r"]]:
         """The input matrices of `M q̈ + B q̇ + K q = E F + K̄_p z0 + B̄_p ż0`.
 
         **Returns:** `(E, K̄_p, B̄_p)` with `K̄_p = Tᵀ diag(k) T_road` and
@@ -461,13 +465,20 @@ class LinearRideModel(eqx.Module):
         rows = [channel.coefficients(self) for channel in self.outputs]
         if not rows:
             dtype = self.mass.dtype
-            return OutputCoefficients(*(jnp.zeros((0, n), dtype)
-                                        for n in (n_q, n_e, n_q, n_q, n_f, n_r, n_r)))
+            return OutputCoefficients(
+                *(jnp.zeros((0, n), dtype) for n in (n_q, n_e, n_q, n_q, n_f, n_r, n_r))
+            )
         return OutputCoefficients(*(jnp.stack(column) for column in zip(*rows)))
 
     @eqx.filter_jit
-    def state_space(self) -> tuple[Float[Array, "n_x n_x"], Float[Array, "n_x n_u"],
-                                   Float[Array, "n_y n_x"], Float[Array, "n_y n_u"]]:
+    def state_space(
+        self,
+    ) -> tuple[
+        Float[Array, "n_x n_x"],
+        Float[Array, "n_x n_u"],
+        Float[Array, "n_y n_x"],
+        Float[Array, "n_y n_u"],
+    ]:
         """The Lagrangian state space (seed eqs. 4.58–4.61).
 
         State `x = [q, q̇]`, input `u = [F, z0, ż0]`, outputs in the order of
@@ -487,9 +498,7 @@ class LinearRideModel(eqx.Module):
             jsl.cho_factor(mass),
             jnp.concatenate([stiffness, damping, force, road_stiffness, road_damping], axis=1),
         )
-        m_k, m_b, m_e, m_kp, m_bp = jnp.split(
-            solved, np.cumsum([n_q, n_q, n_f, n_r]), axis=1
-        )
+        m_k, m_b, m_e, m_kp, m_bp = jnp.split(solved, np.cumsum([n_q, n_q, n_f, n_r]), axis=1)
         eye, zeros = jnp.eye(n_q, dtype=mass.dtype), jnp.zeros((n_q, n_q), mass.dtype)
         a = jnp.block([[zeros, eye], [-m_k, -m_b]])
         b = jnp.concatenate(
@@ -514,8 +523,12 @@ class LinearRideModel(eqx.Module):
     @eqx.filter_jit
     def power_variable_state_space(
         self,
-    ) -> tuple[Float[Array, "n_x n_x"], Float[Array, "n_x n_u"], Float[Array, "n_y n_x"],
-               Float[Array, "n_y n_u"]]:
+    ) -> tuple[
+        Float[Array, "n_x n_x"],
+        Float[Array, "n_x n_u"],
+        Float[Array, "n_y n_x"],
+        Float[Array, "n_y n_u"],
+    ]:
         """The power-variable state space: momenta and element deflections as states.
 
         State `x = [p, δ]` with `p = M q̇` (one momentum per inertia) and `δ` the element
@@ -554,9 +567,7 @@ class LinearRideModel(eqx.Module):
         b_minv = jsl.cho_solve(mass_factor, damping).T
         t_minv = jsl.cho_solve(mass_factor, T.T).T
         spring_effort = T.T * model.stiffness[None, :]  # Tᵀ diag(k)
-        a = jnp.block(
-            [[-b_minv, -spring_effort], [t_minv, jnp.zeros((n_e, n_e), dtype)]]
-        )
+        a = jnp.block([[-b_minv, -spring_effort], [t_minv, jnp.zeros((n_e, n_e), dtype)]])
         b = jnp.block(
             [
                 [force, jnp.zeros((n_q, n_r), dtype), road_damping],

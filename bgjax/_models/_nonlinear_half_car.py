@@ -175,17 +175,34 @@ class NonlinearHalfCar(eqx.Module):
 
     def _value_checks(self):
         """`(path, value, bad, message)` of each parameter check (`bad` true: invalid)."""
-        checks = [(n, getattr(self, n), ~(getattr(self, n) > 0), f"{n} must be positive")
-                  for n in _POSITIVE]
-        checks += [(n, getattr(self, n), ~(getattr(self, n) >= 0), f"{n} must be non-negative")
-                   for n in _NON_NEGATIVE]
-        checks += [(n, getattr(self, n), ~jnp.all(jnp.isfinite(getattr(self, n))),
-                    f"chassis point {n} must be finite") for n in ("L", "E")]
+        checks = [
+            (n, getattr(self, n), ~(getattr(self, n) > 0), f"{n} must be positive")
+            for n in _POSITIVE
+        ]
+        checks += [
+            (n, getattr(self, n), ~(getattr(self, n) >= 0), f"{n} must be non-negative")
+            for n in _NON_NEGATIVE
+        ]
+        checks += [
+            (
+                n,
+                getattr(self, n),
+                ~jnp.all(jnp.isfinite(getattr(self, n))),
+                f"chassis point {n} must be finite",
+            )
+            for n in ("L", "E")
+        ]
         # The geometry's own lengths (SwingAxle checks concrete ones when it is built; traced
         # ones, e.g. an optimiser's trial values, are checked here).
-        checks += [(f"geometry.{n}", getattr(self.geometry, n),
-                    ~(getattr(self.geometry, n) > 0), f"link length {n} must be positive")
-                   for n in _LENGTHS]
+        checks += [
+            (
+                f"geometry.{n}",
+                getattr(self.geometry, n),
+                ~(getattr(self.geometry, n) > 0),
+                f"link length {n} must be positive",
+            )
+            for n in _LENGTHS
+        ]
         return checks
 
     def _checked(self) -> "NonlinearHalfCar":
@@ -368,8 +385,9 @@ class NonlinearHalfCar(eqx.Module):
         if x.shape != (8,):
             raise ValueError(f"state x = [q, q̇] must have shape (8,), got {x.shape}")
         if u.shape != (8,):
-            raise ValueError(f"input u = [F (4), z0 (2), ż0 (2)] must have shape (8,), got "
-                             f"{u.shape}")
+            raise ValueError(
+                f"input u = [F (4), z0 (2), ż0 (2)] must have shape (8,), got {u.shape}"
+            )
         return x[:4], x[4:], u[:4], u[4:6], u[6:]
 
     def _elements(self, x, u, statics):
@@ -476,6 +494,7 @@ def _tangent_state_space(model: NonlinearHalfCar):
 
 def _getter(path: str):
     """`"m"` -> `lambda model: model.m`; `"geometry.r1"` -> `lambda model: model.geometry.r1`."""
+
     def get(model):
         for name in path.split("."):
             model = getattr(model, name)

@@ -60,16 +60,18 @@ def example_full_car(suspensions: str = "direct") -> FullCar:
     if suspensions == "direct":
         corner = DirectSuspension()
     elif suspensions == "swing-axle":
-        corner = SwingAxleSuspension(SwingAxle(r1=0.25, r2=0.2, r4=0.4), L=(0.55, 0.35),
-                                     E=(0.35, -0.1), G_z=-0.08)
+        corner = SwingAxleSuspension(
+            SwingAxle(r1=0.25, r2=0.2, r4=0.4), L=(0.55, 0.35), E=(0.35, -0.1), G_z=-0.08
+        )
     elif suspensions == "double-wishbone":
-        geometry = DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.30414,
-                                  rho4=-1.7359)
-        corner = DoubleWishboneSuspension(geometry, J=(0.40, 0.20), L=(0.62, 0.40),
-                                          E=(0.35, -0.1), R_z=-0.1)
+        geometry = DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.30414, rho4=-1.7359)
+        corner = DoubleWishboneSuspension(
+            geometry, J=(0.40, 0.20), L=(0.62, 0.40), E=(0.35, -0.1), R_z=-0.1
+        )
     else:
-        raise ValueError(f"suspensions must be 'direct', 'swing-axle' or 'double-wishbone', "
-                         f"got {suspensions!r}")
+        raise ValueError(
+            f"suspensions must be 'direct', 'swing-axle' or 'double-wishbone', got {suspensions!r}"
+        )
     return FullCar(
         m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=[40.0, 40.0, 36.0, 36.0],
         k_s=[30000.0, 30000.0, 26000.0, 26000.0], b_s=[2200.0, 2200.0, 2000.0, 2000.0],

@@ -71,10 +71,14 @@ class QuarterCar(AbstractLinearVehicle):
             _raise_if_concrete(bad, message)
 
     def _value_checks(self):
-        checks = [(name, _not_positive(getattr(self, name)), f"{name} must be positive")
-                  for name in ("m_s", "m_u", "k_s", "k_t")]
-        checks += [(name, _negative(getattr(self, name)), f"{name} must be non-negative")
-                   for name in ("b_s", "b_t")]
+        checks = [
+            (name, _not_positive(getattr(self, name)), f"{name} must be positive")
+            for name in ("m_s", "m_u", "k_s", "k_t")
+        ]
+        checks += [
+            (name, _negative(getattr(self, name)), f"{name} must be non-negative")
+            for name in ("b_s", "b_t")
+        ]
         return checks
 
     def gravity_force(self, g: float = 9.80665) -> Float[Array, " 2"]:
@@ -89,8 +93,10 @@ class QuarterCar(AbstractLinearVehicle):
         elements `("suspension", "tyre")`, force inputs `("sprung_force", "unsprung_force")`,
         road input `("road",)` and the outputs listed in the class docstring.
         """
-        p = {name: _error_if_traced(getattr(self, name), bad, message)
-             for name, bad, message in self._value_checks()}
+        p = {
+            name: _error_if_traced(getattr(self, name), bad, message)
+            for name, bad, message in self._value_checks()
+        }
         sprung, unsprung = jnp.eye(2, dtype=p["m_s"].dtype)
         suspension = _suspension_row(sprung, unsprung)
         transformer = jnp.stack([suspension, -unsprung])

@@ -220,8 +220,16 @@ def iso8608_profile(
     if not in_band.any():
         raise ValueError("No harmonic of the record falls inside the band; widen it.")
     safe_frequency = np.where(in_band, frequency, 1.0)
-    elevation = _synthesise(key, roughness, waviness, safe_frequency, in_band, tracks,
-                            frequency_step=frequency_step, n_points=n_points)
+    elevation = _synthesise(
+        key,
+        roughness,
+        waviness,
+        safe_frequency,
+        in_band,
+        tracks,
+        frequency_step=frequency_step,
+        n_points=n_points,
+    )
     return RoadProfile(start_distance=start_distance, spacing=spacing, elevation=elevation)
 
 
@@ -229,7 +237,14 @@ def iso8608_profile(
 # compile on its own on first use (about a second for a new grid).
 @eqx.filter_jit
 def _synthesise(
-    key, roughness, waviness, safe_frequency, in_band, tracks, *, frequency_step: float,
+    key,
+    roughness,
+    waviness,
+    safe_frequency,
+    in_band,
+    tracks,
+    *,
+    frequency_step: float,
     n_points: int,
 ) -> Float[Array, "n_points n_tracks"]:
     psd = iso8608_displacement_psd(safe_frequency, roughness, waviness)

@@ -78,8 +78,7 @@ def load_profile(
                 number = float(cell)
             except ValueError:
                 raise ValueError(
-                    f"{path}: row {row_number}, column {column} ({name}): {cell!r} is not a "
-                    "number."
+                    f"{path}: row {row_number}, column {column} ({name}): {cell!r} is not a number."
                 ) from None
             if not np.isfinite(number):
                 raise ValueError(

@@ -91,14 +91,18 @@ def _simulate(
     model, road, *, forces, initial_state, outputs, method, scan, solver, rtol, atol,
     max_steps, adjoint, checkpoint_segment, throw,
 ) -> SimulationResult:  # fmt: skip
-    if checkpoint_segment is not None and (isinstance(model, NonlinearHalfCar)
-                                           or method == "diffrax"):
-        raise ValueError("checkpoint_segment applies to the exact path only; for diffrax pass "
-                         "adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=...)")
+    if checkpoint_segment is not None and (
+        isinstance(model, NonlinearHalfCar) or method == "diffrax"
+    ):
+        raise ValueError(
+            "checkpoint_segment applies to the exact path only; for diffrax pass "
+            "adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=...)"
+        )
     if isinstance(model, NonlinearHalfCar):
         if method == "exact":
-            raise ValueError("the nonlinear-geometry half car has no exact path; use "
-                             "method='auto' or 'diffrax'")
+            raise ValueError(
+                "the nonlinear-geometry half car has no exact path; use method='auto' or 'diffrax'"
+            )
         result = simulate_nonlinear(
             model, road, forces=forces, initial_state=initial_state, solver=solver,
             rtol=rtol, atol=atol, max_steps=max_steps, adjoint=adjoint, throw=throw,
@@ -106,12 +110,18 @@ def _simulate(
         if outputs is not None:
             unknown = [o for o in outputs if o not in result.output_names]
             if unknown:
-                raise ValueError(f"unknown output channels {unknown}; the model has "
-                                 f"{result.output_names}")
+                raise ValueError(
+                    f"unknown output channels {unknown}; the model has {result.output_names}"
+                )
             rows = np.array([result.output_names.index(o) for o in outputs], dtype=int)
-            result = SimulationResult(ts=result.ts, outputs=result.outputs[:, rows],
-                                      states=result.states, success=result.success,
-                                      output_names=outputs, state_names=result.state_names)
+            result = SimulationResult(
+                ts=result.ts,
+                outputs=result.outputs[:, rows],
+                states=result.states,
+                success=result.success,
+                output_names=outputs,
+                state_names=result.state_names,
+            )
         return result
     lm = linear_model_of(model)
     a, b, c, d = lm.state_space()

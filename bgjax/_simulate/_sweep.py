@@ -101,8 +101,10 @@ class SweepResult:
         data["success"] = (dims, self.success)
         for k, v in self.parameters.items():
             v = np.asarray(v)
-            data[f"parameter_{k}"] = (("parameter_set",) + tuple(
-                f"{k}_axis{i}" for i in range(1, v.ndim)), v)
+            data[f"parameter_{k}"] = (
+                ("parameter_set",) + tuple(f"{k}_axis{i}" for i in range(1, v.ndim)),
+                v,
+            )
         coords = {
             "parameter_set": np.arange(self.shape[0]),
             "road": list(self.road_labels),
@@ -113,12 +115,17 @@ class SweepResult:
     def rows(self) -> list[dict]:
         """The tidy table: one row per member, columns `parameter_set, road, speed, success`,
         the scalar parameters and the metrics."""
-        scalar_parameters = {k: np.asarray(v) for k, v in self.parameters.items()
-                             if np.asarray(v).ndim == 1}
+        scalar_parameters = {
+            k: np.asarray(v) for k, v in self.parameters.items() if np.asarray(v).ndim == 1
+        }
         out = []
         for i, j, k in np.ndindex(*self.shape):
-            row = {"parameter_set": i, "road": self.road_labels[j], "speed": self.speeds[k],
-                   "success": bool(self.success[i, j, k])}
+            row = {
+                "parameter_set": i,
+                "road": self.road_labels[j],
+                "speed": self.speeds[k],
+                "success": bool(self.success[i, j, k]),
+            }
             row.update({name: v[i] for name, v in scalar_parameters.items()})
             row.update({name: v[i, j, k] for name, v in self.metrics.items()})
             out.append(row)
@@ -213,13 +220,15 @@ def sweep(
     if not isinstance(roads, RoadProfile):
         roads = stack_profiles(roads)
     if roads.elevation.ndim != 3:
-        raise ValueError("roads must be a list of profiles or a stacked profile (see "
-                         "stack_profiles)")
+        raise ValueError(
+            "roads must be a list of profiles or a stacked profile (see stack_profiles)"
+        )
     n_r = roads.elevation.shape[0]
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=float))
     n_s = speeds.shape[0]
-    labels = tuple(road_labels) if road_labels is not None else tuple(
-        f"road_{j}" for j in range(n_r))
+    labels = (
+        tuple(road_labels) if road_labels is not None else tuple(f"road_{j}" for j in range(n_r))
+    )
     if len(labels) != n_r:
         raise ValueError(f"{len(labels)} road labels for {n_r} roads")
     options = dict(simulate_options or {})
@@ -278,8 +287,9 @@ def sweep(
         collected.append({k: np.asarray(v)[:n_valid] for k, v in values.items()})
         ok.append(np.asarray(success)[:n_valid])
     shape = (n_p, n_r, n_s)
-    result_metrics = {k: np.concatenate([c[k] for c in collected]).reshape(shape)
-                      for k in collected[0]}
+    result_metrics = {
+        k: np.concatenate([c[k] for c in collected]).reshape(shape) for k in collected[0]
+    }
     return SweepResult(
         metrics=result_metrics,
         success=np.concatenate(ok).reshape(shape),
