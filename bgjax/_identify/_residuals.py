@@ -176,7 +176,7 @@ class _Projection(eqx.Module):
     rank: jax.Array
 
 
-def _projection(vehicle, problem: FitProblem, i, base_residual) -> _Projection:
+def _projection(lm, problem: FitProblem, i, base_residual) -> _Projection:
     """Eliminate run `i`'s initial-state offset `δ` from `r = b + A δ` (`b` the residual from
     equilibrium): `δ̂ = −A⁺ b`, and what projects it out.
 
@@ -187,7 +187,6 @@ def _projection(vehicle, problem: FitProblem, i, base_residual) -> _Projection:
     condition number, at most `1 / _STATE_RANK_RTOL` after the scaling: the projection is
     then orthogonal to about `1e-4` in the weakest kept direction and to rounding in the
     rest, which moves neither the residual nor the fit."""
-    lm = linear_model_of(vehicle)
     a, _, c, _ = lm.state_space()
     names = lm.output_names
     c = c[np.array([names.index(ch) for ch in problem.channels[i]], dtype=int)]
@@ -238,14 +237,14 @@ def _projections(vehicle, problem: FitProblem):
     """Per run: `(_Projection | None, base residual, success)` at the vehicle; `None` where
     the initial state is not estimated. The base residual starts from equilibrium."""
     out = []
+    lm = linear_model_of(vehicle) if any(problem.estimate_initial) else None
     for i, estimate in enumerate(problem.estimate_initial):
         if not estimate:
             out.append(None)
             continue
-        lm = linear_model_of(vehicle)
         x_eq = _equilibrium_state(lm, problem.roads[i])
         r, _, ok = _run_residual(vehicle, problem, i, x_eq)
-        proj = _projection(vehicle, problem, i, r)
+        proj = _projection(lm, problem, i, r)
         ok = ok & jnp.all(jnp.isfinite(proj.offset))
         proj = eqx.tree_at(lambda p: p.offset, proj,
                            jnp.where(ok, proj.offset, 0.0))  # fmt: skip
@@ -350,8 +349,8 @@ def evaluate(problem: FitProblem, theta, with_jacobian: bool) -> Evaluation:
 
 def _default_start(vehicle, road):
     """The state a simulation without `initial_state` starts from (for the report): the
-    static equilibrium (for the nonlinear-geometry half car, `None`: its Newton solve is the
-    simulation's own)."""
+    static equilibrium; NaN for the nonlinear-geometry half car, whose Newton solve is the
+    simulation's own (the result reports `None` there)."""
     if isinstance(vehicle, NonlinearHalfCar):
         return jnp.full((8,), jnp.nan)
     return _equilibrium_state(linear_model_of(vehicle), road)

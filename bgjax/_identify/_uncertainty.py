@@ -17,12 +17,14 @@ The estimator minimises `½‖r(θ)‖²`. Its covariance is the sandwich `H⁻�
 """
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["Covariance", "covariance", "whiteness", "newey_west_bandwidth"]
 
 
+@dataclass(frozen=True)
 class Covariance:
     """The covariance of a fit in physical units, with what it was computed from.
 
@@ -33,13 +35,12 @@ class Covariance:
     - `bandwidths`: the HAC bandwidth per run (samples), `None` for classical.
     """
 
-    def __init__(self, matrix, std, classical_std, vt, weak, bandwidths):
-        self.matrix = matrix
-        self.std = std
-        self.classical_std = classical_std
-        self.vt = vt
-        self.weak = weak
-        self.bandwidths = bandwidths
+    matrix: np.ndarray
+    std: np.ndarray
+    classical_std: np.ndarray
+    vt: np.ndarray
+    weak: np.ndarray
+    bandwidths: list[float] | None
 
 
 def newey_west_bandwidth(scores: np.ndarray) -> float:
