@@ -49,13 +49,11 @@ from ._residuals import (
     minimiser_loss,
     residual_blocks,
 )
-from ._uncertainty import covariance as _covariance, whiteness as _whiteness
+from ._uncertainty import WHITENESS_LEVEL, covariance as _covariance, whiteness as _whiteness
 
 __all__ = ["FitResult", "IdentifiabilityWarning", "fit"]
 
 _Z95 = 1.959963984540054
-# Ljung–Box p-value below which a channel's residuals count as not white.
-_WHITENESS_LEVEL = 0.01
 # The nonlinear-geometry half car's default warm-up: the slowest mode decays to this fraction.
 _WARMUP_DECAY = 0.01
 # Standard errors this many times wider with the initial states unknown than known: the run is
@@ -461,13 +459,13 @@ def fit(
             f"{run.name}:{c}"
             for run, w in zip(runs, white)
             for c, v in w.items()
-            if v["ljung_box_p"] < _WHITENESS_LEVEL
+            if v["ljung_box_p"] < WHITENESS_LEVEL
         }
     )
     if covariance == "classical" and coloured:
         warnings.warn(
             f"classical intervals assume white residuals, but the residuals of {coloured} are "
-            f"not white (Ljung–Box p < {_WHITENESS_LEVEL}); the intervals are likely too "
+            f"not white (Ljung–Box p < {WHITENESS_LEVEL}); the intervals are likely too "
             "narrow. Use covariance='hac'.",
             UserWarning,
             stacklevel=2,

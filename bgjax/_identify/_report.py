@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._uncertainty import WHITENESS_LEVEL
+
 __all__ = ["format_table", "write_fit_report"]
 
 
@@ -75,7 +77,7 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
                             c,
                             f"{w['lag1_autocorrelation']:.3f}",
                             f"{w['ljung_box_p']:.3g}",
-                            "" if not w["ljung_box_p"] < 0.01 else "not white",
+                            "" if not w["ljung_box_p"] < WHITENESS_LEVEL else "not white",
                         ]
                         for c, w in white.items()
                     ],

@@ -21,7 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Covariance", "covariance", "whiteness", "newey_west_bandwidth"]
+__all__ = ["WHITENESS_LEVEL", "Covariance", "covariance", "whiteness", "newey_west_bandwidth"]
+
+
+# Ljung–Box p-value below which a residual series counts as not white.
+WHITENESS_LEVEL = 0.01
 
 
 @dataclass(frozen=True)
