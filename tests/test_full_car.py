@@ -127,6 +127,7 @@ def test_frequency_response_of_outputs_against_reference():
         + tuple(f"sprung_acceleration_{c}" for c in CORNERS)
         + tuple(f"suspension_deflection_{c}" for c in CORNERS)
         + tuple(f"tyre_load_{c}" for c in CORNERS)
+        + tuple(f"unsprung_acceleration_{c}" for c in CORNERS)
     )
     mass, damping, stiffness, road_k, road_b = reference_matrices(FC)
     x, y = corners(FC)
@@ -145,6 +146,7 @@ def test_frequency_response_of_outputs_against_reference():
                 s**2 * body,
                 q[3:] - body,
                 (tyre_k + s * tyre_b)[:, None] * (road - q[3:]),
+                s**2 * q[3:],
             ]
         )
         for a, b, c, d in forms:

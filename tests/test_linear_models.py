@@ -37,6 +37,7 @@ FC = dict(
     t_r=1.54,
 )
 FREQUENCIES_HZ = (0.3, 1.1, 4.0, 11.0, 27.0)
+FULL_WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 
 
 def quarter_car_reference(m_s, m_u, k_s, b_s, k_t, b_t):
@@ -48,7 +49,8 @@ def quarter_car_reference(m_s, m_u, k_s, b_s, k_t, b_t):
 
 
 def quarter_car_response(p, omega):
-    """Responses of (body acceleration, suspension deflection, tyre load) to each input.
+    """Responses of (body acceleration, suspension deflection, tyre load, wheel acceleration)
+    to each input.
 
     Columns: F_s, F_u, and the road displacement with ż0 = jω z0.
     """
@@ -59,7 +61,7 @@ def quarter_car_response(p, omega):
     forcing = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, tyre]])
     q = np.linalg.solve(dynamic, forcing)
     road = np.array([0.0, 0.0, 1.0])
-    return np.stack([s**2 * q[0], q[1] - q[0], tyre * (road - q[1])])
+    return np.stack([s**2 * q[0], q[1] - q[0], tyre * (road - q[1]), s**2 * q[1]])
 
 
 def transfer(a, b, c, d, omega):
@@ -117,7 +119,7 @@ def test_lagrangian_state_space_layout():
     model = FullCar(**FC).linear_model()
     a, b, c, d = map(np.asarray, model.state_space())
     assert a.shape == (14, 14) and b.shape == (14, 15)
-    assert c.shape == (15, 14) and d.shape == (15, 15)
+    assert c.shape == (19, 14) and d.shape == (19, 15)
     mass, damping, stiffness = map(np.asarray, model.mbk())
     inputs = np.concatenate([np.asarray(x) for x in model.input_matrices()], axis=1)
     np.testing.assert_array_equal(a[:7, :7], 0.0)
@@ -139,10 +141,91 @@ def test_quarter_car_frequency_response_against_reference(omega_hz):
     omega = 2 * np.pi * omega_hz
     reference = quarter_car_response(QC, omega)
     car = QuarterCar(**QC)
-    assert car.output_names == ("sprung_acceleration", "suspension_deflection", "tyre_load")
+    assert car.output_names == (
+        "sprung_acceleration",
+        "suspension_deflection",
+        "tyre_load",
+        "unsprung_acceleration",
+    )
     for form in both_forms(car.linear_model()):
         got = combine_road(transfer(*form, omega), 2, 1, omega)
         np.testing.assert_allclose(got, reference, rtol=1e-9, atol=1e-14)
+
+
+def _smooth_road(n_wheels, wheel_names, dt=5e-4, n=2000):
+    """Sinusoidal roads, a phase per wheel, sampled with their exact rates."""
+    ts = dt * np.arange(n)
+    phase = 0.7 * np.arange(n_wheels)
+    omega = 2 * np.pi * 1.7
+    elevation = 0.01 * np.sin(omega * ts[:, None] + phase)
+    rate = 0.01 * omega * np.cos(omega * ts[:, None] + phase)
+    return bgjax.WheelInputs(
+        ts=jnp.asarray(ts),
+        elevation=jnp.asarray(elevation),
+        elevation_rate=jnp.asarray(rate),
+        jump_ts=jnp.zeros(0),
+        wheel_names=wheel_names,
+    )
+
+
+def test_quarter_car_wheel_acceleration_is_newtons_law():
+    """m_u z̈_u = k_s (z_s − z_u) + b_s (ż_s − ż_u) + k_t (z0 − z_u) + b_t (ż0 − ż_u), in numpy,
+    on the simulated states and the road at each sample (the outputs read the input there)."""
+    road = _smooth_road(1, ("wheel",))
+    res = bgjax.simulate(QuarterCar(**QC), road)
+    assert res.output_names[-1] == "unsprung_acceleration"
+    z_s, z_u, v_s, v_u = np.asarray(res.states).T
+    z0, v0 = np.asarray(road.elevation)[:, 0], np.asarray(road.elevation_rate)[:, 0]
+    force = (
+        QC["k_s"] * (z_s - z_u)
+        + QC["b_s"] * (v_s - v_u)
+        + QC["k_t"] * (z0 - z_u)
+        + QC["b_t"] * (v0 - v_u)
+    )
+    want = force / QC["m_u"]
+    got = np.asarray(res["unsprung_acceleration"])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.max(np.abs(want)))
+    assert np.max(np.abs(want)) > 1.0  # a real wheel motion
+
+
+def _half_car():
+    return bgjax.HalfCar(
+        m=600.0, J=250.0, m_1=40.0, m_2=42.0, k_1=3e4, k_2=3.2e4, b_1=2e3, b_2=1.8e3,
+        k_p1=2e5, k_p2=2.1e5, b_p1=0.0, b_p2=0.0, alpha=1.2, l=0.4, l_m=0.3, l_s=0.5, l_i=0.2,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["quarter", "half", "full", "full_with_geometry"])
+def test_wheel_accelerations_are_the_second_differences_of_the_wheel_heights(name):
+    """Each `unsprung_acceleration*` output against the second central difference (numpy) of
+    its wheel coordinate in a simulation on a smooth road. Without tyre damping the wheel
+    acceleration is continuous across the samples (the tyre force reads z0, which the
+    simulation holds continuous, not its piecewise-constant rate), so the difference is
+    O(dt²) accurate."""
+    axle = bgjax.SwingAxle(r1=0.25, r2=0.2, r4=0.4)
+    corner = bgjax.SwingAxleSuspension(axle, L=(0.55, 0.35), E=(0.35, -0.1), G_z=-0.08)
+    car = {
+        "quarter": lambda: QuarterCar(**dict(QC, b_t=0.0)),
+        "half": _half_car,
+        "full": lambda: FullCar(**dict(FC, b_t=0.0)),
+        "full_with_geometry": lambda: FullCar(**dict(FC, b_t=0.0), suspensions=[corner] * 4),
+    }[name]()
+    lm = car.linear_model()
+    wheels = [i for i, q in enumerate(lm.coordinates) if q.startswith(("unsprung", "wheel"))]
+    channels = [n for n in lm.output_names if n.startswith("unsprung_acceleration")]
+    assert len(wheels) == len(channels) == len(lm.road_inputs)
+    # the new channels come last, after the tyre loads
+    assert lm.output_names[-len(channels) :] == tuple(channels)
+    names = {1: ("wheel",), 2: ("right", "left"), 4: FULL_WHEELS}[len(wheels)]
+    road = _smooth_road(len(wheels), names)
+    res = bgjax.simulate(car, road)
+    dt = float(road.ts[1] - road.ts[0])
+    heights = np.asarray(res.states)[:, wheels]
+    second = (heights[2:] - 2 * heights[1:-1] + heights[:-2]) / dt**2
+    got = np.stack([np.asarray(res[c]) for c in channels], axis=1)[1:-1]
+    scale = np.max(np.abs(second), axis=0)
+    assert np.all(scale > 1.0)
+    np.testing.assert_allclose(got / scale, second / scale, rtol=0, atol=1e-3)
 
 
 @pytest.mark.parametrize("name", ["quarter", "full", "full_with_geometry"])

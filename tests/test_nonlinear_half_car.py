@@ -273,6 +273,12 @@ def test_large_kerb_strike_matches_an_independent_scipy_reference():
     np.testing.assert_allclose(
         res["heave_acceleration"], accel[:, 0], atol=1e-8 * np.max(np.abs(accel[:, 0]))
     )
+    # The wheels' accelerations, the reference's z̈_1, z̈_2 (up positive).
+    for j in (1, 2):
+        wheel = accel[:, 1 + j]
+        np.testing.assert_allclose(
+            res[f"unsprung_acceleration_{j}"], wheel, atol=1e-8 * np.max(np.abs(wheel))
+        )
 
 
 def test_energy_is_conserved_without_dampers():

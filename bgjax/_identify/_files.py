@@ -82,6 +82,7 @@ def _corner_channels(suffixes: Sequence[str]) -> dict[str, str]:
         ("sprung_acceleration", "acceleration"),
         ("suspension_deflection", "length"),
         ("tyre_load", "force"),
+        ("unsprung_acceleration", "acceleration"),
     ):
         channels.update({f"{kind}{suffix}": quantity for suffix in suffixes})
     return channels

@@ -94,7 +94,9 @@ class FullCar(AbstractLinearVehicle):
     `pitch_acceleration`; then per corner `sprung_acceleration_c` (`z̈_c`),
     `suspension_deflection_c` (wheel travel relative to the body, `z_wheel,c − z_c`,
     compression positive, whatever the suspension modules) and `tyre_load_c` (dynamic tyre
-    load, positive when the wheel load rises).
+    load, positive when the wheel load rises); last, per corner `unsprung_acceleration_c`
+    (the wheel's vertical acceleration `z̈_wheel,c`, up positive). Corners run in the order
+    of `CORNERS`: `FL, FR, RL, RR`.
 
     The body's inertia is taken about principal axes through the centre of mass (no
     product of inertia).
@@ -227,6 +229,10 @@ class FullCar(AbstractLinearVehicle):
             for i, c in enumerate(CORNERS)
         ]
         outputs += [ElementForceOutput(f"tyre_load_{c}", f"tyre_{c}") for c in CORNERS]
+        outputs += [
+            AccelerationOutput(f"unsprung_acceleration_{c}", wheel_rows[i])
+            for i, c in enumerate(CORNERS)
+        ]
         return LinearRideModel(
             mass=mass,
             transformer=transformer,

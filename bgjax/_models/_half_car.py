@@ -59,7 +59,11 @@ class HalfCar(AbstractLinearVehicle):
 
     Outputs: `heave_acceleration`, `roll_acceleration`, and per side `j` the sprung-mass
     vertical acceleration above the wheel (at `y = ±(l_i + l)`), `sprung_acceleration_j`, the
-    spring-damper deflection `suspension_deflection_j` and the dynamic tyre load `tyre_load_j`.
+    spring-damper deflection `suspension_deflection_j` and the dynamic tyre load `tyre_load_j`;
+    last, per side the wheel's vertical acceleration `unsprung_acceleration_j` (`z̈_j`, up
+    positive). In order: `heave_acceleration`, `roll_acceleration`, `sprung_acceleration_1`,
+    `sprung_acceleration_2`, `suspension_deflection_1`, `suspension_deflection_2`,
+    `tyre_load_1`, `tyre_load_2`, `unsprung_acceleration_1`, `unsprung_acceleration_2`.
     """
 
     m: Float[Array, ""] = eqx.field(converter=_scalar)
@@ -177,6 +181,10 @@ class HalfCar(AbstractLinearVehicle):
             ElementDeflectionOutput(f"suspension_deflection_{j}", f"suspension_{j}") for j in (1, 2)
         ]
         outputs += [ElementForceOutput(f"tyre_load_{j}", f"tyre_{j}") for j in (1, 2)]
+        wheel_axes = jnp.eye(4, dtype=wheel_y.dtype)
+        outputs += [
+            AccelerationOutput(f"unsprung_acceleration_{j}", wheel_axes[1 + j]) for j in (1, 2)
+        ]
         return LinearRideModel(
             mass=jnp.diag(jnp.stack([car.m, car.J, car.m_1, car.m_2])),
             transformer=t,

@@ -122,8 +122,9 @@ class NonlinearHalfCar(eqx.Module):
     Outputs (`output_names`, the linear model's): `heave_acceleration`,
     `roll_acceleration`, `sprung_acceleration_j` (vertical acceleration of the body point
     that sits above the wheel at rest, `y = ±(E_y + r4)`), `suspension_deflection_j` (the
-    column's extension change `β1 − β1_static`, the linear model's sign) and `tyre_load_j`
-    (the dynamic tyre load, the change from the static load, compression positive).
+    column's extension change `β1 − β1_static`, the linear model's sign), `tyre_load_j`
+    (the dynamic tyre load, the change from the static load, compression positive) and last
+    `unsprung_acceleration_j` (the wheel's vertical acceleration `z̈_j`, up positive).
     """
 
     geometry: SwingAxle
@@ -153,6 +154,8 @@ class NonlinearHalfCar(eqx.Module):
         "suspension_deflection_2",
         "tyre_load_1",
         "tyre_load_2",
+        "unsprung_acceleration_1",
+        "unsprung_acceleration_2",
     )
 
     def __check_init__(self):
@@ -432,6 +435,7 @@ class NonlinearHalfCar(eqx.Module):
             jnp.stack([q_dd[0] + rolling, q_dd[0] - rolling]),
             beta1 - statics.beta1,
             dynamic_tyre,
+            q_dd[2:],
         ])  # fmt: skip
 
     def vector_field(
@@ -446,11 +450,11 @@ class NonlinearHalfCar(eqx.Module):
         del t
         return _vector_field(self, as_float(x), as_float(u))
 
-    def output(self, x: Float[ArrayLike, " 8"], u: Float[ArrayLike, " 8"]) -> Float[Array, " 8"]:
+    def output(self, x: Float[ArrayLike, " 8"], u: Float[ArrayLike, " 8"]) -> Float[Array, " 10"]:
         """The named outputs (`output_names`, in order) at state `x` and input `u`.
 
-        **Returns:** accelerations [m/s², rad/s²], suspension deflections [m] and dynamic tyre
-        loads [N].
+        **Returns:** body accelerations [m/s², rad/s²], suspension deflections [m], dynamic
+        tyre loads [N] and wheel accelerations [m/s²].
         """
         return _output(self, as_float(x), as_float(u))
 

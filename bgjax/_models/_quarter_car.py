@@ -47,7 +47,8 @@ class QuarterCar(AbstractLinearVehicle):
     - `sprung_acceleration`: `z̈_s`;
     - `suspension_deflection`: `z_u − z_s`, compression positive;
     - `tyre_load`: the dynamic tyre load `k_t (z0 − z_u) + b_t (ż0 − ż_u)`, positive when the
-      wheel load rises above its static value.
+      wheel load rises above its static value;
+    - `unsprung_acceleration`: `z̈_u`, the wheel's vertical acceleration, up positive.
 
     **Arguments:**
 
@@ -115,5 +116,6 @@ class QuarterCar(AbstractLinearVehicle):
                 AccelerationOutput("sprung_acceleration", sprung),
                 DisplacementOutput("suspension_deflection", unsprung - sprung),
                 ElementForceOutput("tyre_load", "tyre"),
+                AccelerationOutput("unsprung_acceleration", unsprung),
             ),
         )
