@@ -341,6 +341,194 @@ def test_profile_plus_speed_gives_delayed_rear_wheels(tmp_path):
         _expect_error(tmp_path, path, ["profile.json", missing])
 
 
+# ---------------------------------------------------------------------------------------------
+# ride data without a road (road_input "none")
+
+ROAD_FREE_HEADER = [
+    "time",
+    "heave_acceleration",
+    "unsprung_acceleration_FL",
+    "suspension_deflection_FL",
+    "unsprung_acceleration_RR",
+]
+ROAD_FREE_META = {
+    "layout": "full_car",
+    "road_input": "none",
+    "speed": 15.0,
+    "wheelbase": 2.7,
+    "units": {
+        "time": "s",
+        "heave_acceleration": "m/s^2",
+        "unsprung_acceleration_FL": "g",
+        "suspension_deflection_FL": "mm",
+        "unsprung_acceleration_RR": "m/s²",
+    },
+}
+
+
+def _road_free_file(folder: Path, stem="free", meta=None, header=None, table=None) -> Path:
+    if table is None:
+        rng = np.random.default_rng(21)
+        table = np.column_stack([1.5 + DT * np.arange(N), rng.normal(size=(N, 4))])
+    return _write_table(
+        folder,
+        stem,
+        header or ROAD_FREE_HEADER,
+        _table_rows(table),
+        ROAD_FREE_META if meta is None else meta,
+    )
+
+
+def test_road_free_csv_loads_with_speed_wheelbase_and_wheel_accelerations(tmp_path):
+    rng = np.random.default_rng(21)
+    raw = rng.normal(size=(N, 4))
+    ts = 1.5 + DT * np.arange(N)
+    path = _road_free_file(tmp_path, table=np.column_stack([ts, raw]))
+    before = _hashes(tmp_path)
+    [run] = load_ride_data(path)
+    assert _hashes(tmp_path) == before
+    assert run.road is None and not run.has_road
+    np.testing.assert_array_equal(np.asarray(run.ts), ts)
+    assert run.ts.dtype == jnp.float64 and run.ts is run.time
+    assert run.speed == 15.0 and run.wheelbase == 2.7 and run.name == "free"
+    assert run.channels == tuple(ROAD_FREE_HEADER[1:])
+    assert run.units == ("m/s^2", "m/s^2", "m", "m/s^2")
+    np.testing.assert_allclose(
+        np.asarray(run.measured), raw * np.array([1.0, 9.80665, 1e-3, 1.0]), rtol=1e-15
+    )
+    assert bgjax.ride_data_layout(path) == "full_car"
+    # the new channels are ride-data columns of every layout, in m/s^2
+    assert ride_data_columns("full_car")["unsprung_acceleration_RL"] == "m/s^2"
+    assert ride_data_columns("roll_half_car")["unsprung_acceleration_2"] == "m/s^2"
+    assert ride_data_columns("quarter_car")["unsprung_acceleration"] == "m/s^2"
+
+    # the wheelbase is optional; resampling works as with a road
+    meta = {k: v for k, v in ROAD_FREE_META.items() if k != "wheelbase"}
+    jittered = np.cumsum(rng.uniform(0.008, 0.012, size=N))
+    path = _road_free_file(tmp_path, "jitter", meta=meta, table=np.column_stack([jittered, raw]))
+    _expect_error(tmp_path, path, ["jitter.csv", "'time'", "not uniform"])
+    [run] = load_ride_data(path, resample=0.01)
+    grid = jittered[0] + 0.01 * np.arange(int((jittered[-1] - jittered[0]) / 0.01 + 1e-9) + 1)
+    np.testing.assert_allclose(np.asarray(run.ts), grid, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(run.measured[:, 0]), np.interp(grid, jittered, raw[:, 0]), atol=1e-15
+    )
+    assert run.wheelbase is None and run.speed == 15.0 and run.road is None
+
+    # a quarter car without a road: its wheel acceleration beside the body's
+    meta = {
+        "layout": "quarter_car",
+        "road_input": "none",
+        "speed": 8,
+        "units": {"time": "s", "sprung_acceleration": "m/s^2", "unsprung_acceleration": "g"},
+    }
+    table = np.column_stack([DT * np.arange(N), raw[:, :2]])
+    header = ["time", "sprung_acceleration", "unsprung_acceleration"]
+    [quarter] = load_ride_data(_write_table(tmp_path, "qc", header, _table_rows(table), meta))
+    assert quarter.channels == ("sprung_acceleration", "unsprung_acceleration")
+    assert quarter.speed == 8.0 and not quarter.has_road
+
+
+def test_road_free_sidecar_rejects_road_columns_and_needs_speed(tmp_path):
+    for column in ("road_FL", "profile_left", "road"):
+        header = [*ROAD_FREE_HEADER, column]
+        meta = json.loads(json.dumps(ROAD_FREE_META))
+        meta["units"][column] = "m"
+        table = np.column_stack([DT * np.arange(N), np.zeros((N, len(header) - 1))])
+        path = _road_free_file(tmp_path, "road", meta=meta, header=header, table=table)
+        error = _expect_error(tmp_path, path, ["road.csv", repr(column), '"none"'])
+        assert error.column == column and error.row == 1
+    for change, part in (
+        ({"speed": None}, "needs 'speed'"),
+        ({"speed": 0}, "'speed' must be a positive number"),
+        ({"speed": -3.0}, "'speed' must be a positive number"),
+        ({"speed": "fast"}, "'speed' must be a positive number"),
+        ({"wheelbase": 0.0}, "'wheelbase' must be a positive number"),
+        ({"jump_times": [1.6]}, "'jump_times'"),
+    ):
+        meta = {k: v for k, v in {**ROAD_FREE_META, **change}.items() if v is not None}
+        error = _expect_error(tmp_path, _road_free_file(tmp_path, "speed", meta=meta), [part])
+        assert error.path.endswith("speed.json")
+    meta = dict(ROAD_FREE_META, road_input="nothing")
+    _expect_error(
+        tmp_path,
+        _road_free_file(tmp_path, "kind", meta=meta),
+        ["kind.json", "'road_input' must be 'wheels', 'profile' or 'none'", "'nothing'"],
+    )
+
+
+def test_road_free_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(5)
+    ts = 0.25 + DT * np.arange(N)
+    channels = ("heave_acceleration", "roll_acceleration", "unsprung_acceleration_FR")
+    run = RideRun(
+        None,
+        jnp.asarray(rng.normal(size=(N, 3)) + np.pi / 7),
+        channels,
+        ("m/s^2", "rad/s^2", "m/s^2"),
+        name="free run",
+        time=jnp.asarray(ts),
+        speed=13.9,
+        wheelbase=2.65,
+    )
+    written = save_ride_data(tmp_path / "free.csv", run)
+    assert written == [tmp_path / "free.csv", tmp_path / "free.json"]
+    header = (tmp_path / "free.csv").read_text().splitlines()[0].split(",")
+    assert header == ["time", *channels]
+    meta = json.loads((tmp_path / "free.json").read_text())
+    assert meta["road_input"] == "none" and meta["layout"] == "full_car"
+    assert meta["speed"] == 13.9 and meta["wheelbase"] == 2.65 and "jump_times" not in meta
+    save_ride_data(tmp_path / "free_npz.npz", run)
+    for file in ("free.csv", "free_npz.npz"):
+        [loaded] = load_ride_data(tmp_path / file)
+        assert loaded.road is None and loaded.name == "free run"
+        assert loaded.channels == run.channels and loaded.units == run.units
+        assert (loaded.speed, loaded.wheelbase) == (13.9, 2.65)
+        np.testing.assert_array_equal(np.asarray(loaded.ts), ts)
+        np.testing.assert_array_equal(np.asarray(loaded.measured), np.asarray(run.measured))
+    # a road run's speed and wheelbase round-trip too
+    base = _full_run()
+    road_run = RideRun(base.road, base.measured, base.channels, base.units, name=base.name,
+                       speed=20.0, wheelbase=2.8)  # fmt: skip
+    save_ride_data(tmp_path / "road.csv", road_run)
+    [loaded] = load_ride_data(tmp_path / "road.csv")
+    assert (loaded.speed, loaded.wheelbase) == (20.0, 2.8) and loaded.has_road
+
+    # without wheel channels the layout is ambiguous between the half and the full car
+    body_only = RideRun(None, run.measured[:, :2], channels[:2], run.units[:2],
+                        time=run.time, speed=10.0)  # fmt: skip
+    with pytest.raises(ValueError, match="roll_half_car, full_car"):
+        save_ride_data(tmp_path / "body.csv", body_only)
+    assert not (tmp_path / "body.csv").exists()
+
+
+def test_ride_run_without_a_road_checks_time_and_speed():
+    measured = jnp.zeros((N, 1))
+    ts = jnp.asarray(DT * np.arange(N))
+    args = (None, measured, ("sprung_acceleration",), ("m/s^2",))
+    run = RideRun(*args, name="r", time=ts, speed=5)
+    assert run.ts is ts and run.speed == 5 and run.wheelbase is None and not run.has_road
+    for kwargs, part in (
+        ({"speed": 5.0}, "needs `time`"),
+        ({"time": ts[:-1], "speed": 5.0}, "`time` must be 1-D"),
+        ({"time": ts[:, None], "speed": 5.0}, "`time` must be 1-D"),
+        ({"time": ts}, "needs `speed`"),
+        ({"time": ts, "speed": 0.0}, "needs `speed`"),
+        ({"time": ts, "speed": math.inf}, "needs `speed`"),
+        ({"time": ts, "speed": True}, "needs `speed`"),
+        ({"time": ts, "speed": 5.0, "wheelbase": -1.0}, "`wheelbase`"),
+    ):
+        with pytest.raises(ValueError, match="run 'r'") as info:
+            RideRun(*args, name="r", **kwargs)
+        assert part in str(info.value), (part, str(info.value))
+    road = _full_run().road
+    with pytest.raises(ValueError, match="`time` is for a run without a road"):
+        RideRun(road, jnp.zeros((N, 1)), ("heave_acceleration",), ("m/s^2",), time=road.ts)
+    # the positional form with a road is unchanged
+    with_road = RideRun(road, jnp.zeros((N, 1)), ("heave_acceleration",), ("m/s^2",), "x")
+    assert with_road.has_road and with_road.ts is road.ts and with_road.speed is None
+
+
 def test_unit_conversions_follow_the_documented_table(tmp_path):
     rng = np.random.default_rng(2)
     raw = rng.normal(size=(N, 5))

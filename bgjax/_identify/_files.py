@@ -1,11 +1,11 @@
 """Ride data files: measured test runs on disk, read with validation and written atomically.
 
 The format is documented in `docs/ride-data.md`. In short: a CSV (or NPZ) table with a `time`
-column, the road input (per-wheel vertical displacement, or a longitudinal profile plus the
-speed) and measured channels named as the model's output channels, and a JSON sidecar
-`<stem>.json` with the wheel layout, the road input kind and every column's unit. MDF4 logger
-files (ASAM MDF) are read through the optional `asammdf` package, with the same sidecar plus a
-mapping from logger channel names to bgjax names.
+column, the road input (per-wheel vertical displacement, or a longitudinal profile plus the speed,
+or none at all plus the speed) and measured channels named as the model's output channels, and a
+JSON sidecar `<stem>.json` with the wheel layout, the road input kind and every column's unit. MDF4
+logger files (ASAM MDF) are read through the optional `asammdf` package, with the same sidecar plus
+a mapping from logger channel names to bgjax names.
 
 The loader only opens files for reading. Every problem raises `RideDataError` naming the file,
 and where they apply the column and the row.
@@ -308,7 +308,9 @@ def load_ride_data(
     **Returns:**
 
     A list of [`bgjax.RideRun`][], one per file, in the order of `path`. A run's `road` is a
-    [`bgjax.WheelInputs`][] on the file's (or the resampled) time grid.
+    [`bgjax.WheelInputs`][] on the file's (or the resampled) time grid, or `None` for a file
+    with `road_input: "none"`, whose run carries the grid as `time`. The sidecar's `speed`
+    and `wheelbase`, where given, are the run's `speed` and `wheelbase`.
 
     **Raises:**
 
@@ -637,12 +639,25 @@ def _build_run(
         )
     layout = _LAYOUTS[layout_name]
     road_input = meta["road_input"]
-    if road_input not in ("wheels", "profile"):
+    if road_input not in ("wheels", "profile", "none"):
         raise RideDataError(
-            meta_path, f"'road_input' must be 'wheels' or 'profile', got {road_input!r}."
+            meta_path,
+            f"'road_input' must be 'wheels', 'profile' or 'none', got {road_input!r}.",
         )
     speed = _positive_number(meta, "speed", meta_path)
     wheelbase = _positive_number(meta, "wheelbase", meta_path)
+    if road_input == "none":
+        if speed is None:
+            raise RideDataError(
+                meta_path,
+                "a run without a road (road_input 'none') needs 'speed' (m/s), the forward "
+                "speed it was driven at.",
+            )
+        if meta.get("jump_times"):
+            raise RideDataError(
+                meta_path,
+                "'jump_times' mark steps of the road, but road_input is 'none' (no road).",
+            )
     if road_input == "profile":
         if speed is None:
             raise RideDataError(meta_path, "a 'profile' road input needs 'speed' (m/s).")
@@ -724,14 +739,30 @@ def _build_run(
 
     jump_ts = _jump_times(meta, meta_path, factors[0])
     columns = table.columns
-    road = _road_inputs(layout_name, road_input, columns, ts, data, jump_ts, speed, wheelbase)
     channel_index = [j for j, c in enumerate(columns) if c in layout.channels]
+    measured = jnp.asarray(data[:, channel_index])
+    channels = tuple(columns[j] for j in channel_index)
+    units = tuple(_si_unit(quantities[columns[j]]) for j in channel_index)
+    if road_input == "none":
+        return RideRun(
+            None,
+            measured,
+            channels,
+            units,
+            name=name,
+            time=jnp.asarray(ts),
+            speed=speed,
+            wheelbase=wheelbase,
+        )
+    road = _road_inputs(layout_name, road_input, columns, ts, data, jump_ts, speed, wheelbase)
     return RideRun(
         road=road,
-        measured=jnp.asarray(data[:, channel_index]),
-        channels=tuple(columns[j] for j in channel_index),
-        units=tuple(_si_unit(quantities[columns[j]]) for j in channel_index),
+        measured=measured,
+        channels=channels,
+        units=units,
         name=name,
+        speed=speed,
+        wheelbase=wheelbase,
     )
 
 
@@ -824,6 +855,16 @@ def _check_columns(table: _Table, layout_name: str, road_input: str) -> dict[str
             quantities[name] = layout.channels[name]
         elif name in road_columns or (road_input == "profile" and name in all_profile):
             quantities[name] = "length"
+        elif road_input == "none" and (name in all_road or name in all_profile):
+            raise RideDataError(
+                path,
+                f"{'a road' if name in all_road else 'a profile'} column, but the sidecar says "
+                'road_input "none" (no road was measured): drop the column, or set '
+                "road_input to 'wheels' or 'profile'.",
+                column=name,
+                row=row,
+                row_label=row_label,
+            )
         elif name in all_road or name in all_profile:
             owner = (
                 f"a road input of layout {all_road[name]!r}"
@@ -863,7 +904,7 @@ def _check_columns(table: _Table, layout_name: str, road_input: str) -> dict[str
                 row=row,
                 row_label=row_label,
             )
-    else:
+    elif road_input == "profile":
         present = tuple(c for c in columns if c in all_profile)
         if not any(set(present) == set(s) for s in layout.profile_columns):
             raise RideDataError(
@@ -956,18 +997,22 @@ def save_ride_data(
 ) -> list[Path]:
     """Write one run as a ride-data file: CSV plus JSON sidecar, or a self-contained NPZ.
 
-    The road is written as per-wheel displacement columns (`road_input: "wheels"`); the road
-    rate is not stored, since the loader recomputes it as the slope of the linear interpolant
-    (which is what `wheel_inputs` gives). Floats are written with `repr`, the shortest text
-    that reads back to the same float64, so `load_ride_data` reproduces the run exactly. Each
-    file is written to a temporary file in the same directory and moved into place, so a
-    reader never sees half a file and an interrupted write leaves nothing behind.
+    The road is written as per-wheel displacement columns (`road_input: "wheels"`), or, for a run
+    without a road (`run.road` is `None`), not at all (`road_input: "none"`, the layout read from
+    the run's channels); the run's `speed` and `wheelbase`, where set, go into the sidecar. The road
+    rate is not stored, since the loader recomputes it as the slope of the linear interpolant (which
+    is what `wheel_inputs` gives). Floats are written with `repr`, the shortest text that reads back
+    to the same float64, so `load_ride_data` reproduces the run exactly. Each file is written to a
+    temporary file in the same directory and moved into place, so a reader never sees half a file
+    and an interrupted write leaves nothing behind.
 
     **Arguments:**
 
     - `path`: the data file, ending in `.csv` (the sidecar `<stem>.json` goes beside it) or
         `.npz` (the metadata goes inside, as the array `metadata`).
-    - `run`: the run, a [`bgjax.RideRun`][] with one of the layouts' wheel sets.
+    - `run`: the run, a [`bgjax.RideRun`][] with one of the layouts' wheel sets, or without a
+        road and with channels of one layout only (a per-wheel channel tells the roll half
+        car from the full car).
     - `overwrite`: replace existing files; without it an existing file is an error and
         nothing is written.
     - `sensors`: optional sensor metadata per column (type, position, serial number ...),
@@ -984,22 +1029,25 @@ def save_ride_data(
         raise ValueError(f"{path}: save_ride_data writes .csv or .npz files.")
     layout_name = _layout_of(run)
     layout = _LAYOUTS[layout_name]
-    columns = ["time", *layout.road_columns, *run.channels]
-    ts = np.asarray(run.road.ts, dtype=float)
-    data = np.concatenate(
-        [ts[:, None], np.asarray(run.road.elevation, float), np.asarray(run.measured, float)],
-        axis=1,
-    )
-    units = {"time": "s", **{c: "m" for c in layout.road_columns}}
+    road_columns = layout.road_columns if run.has_road else ()
+    columns = ["time", *road_columns, *run.channels]
+    ts = np.asarray(run.ts, dtype=float)
+    road = [np.asarray(run.road.elevation, float)] if run.has_road else []
+    data = np.concatenate([ts[:, None], *road, np.asarray(run.measured, float)], axis=1)
+    units = {"time": "s", **{c: "m" for c in road_columns}}
     units.update(zip(run.channels, run.units))
     meta: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "name": run.name,
         "layout": layout_name,
-        "road_input": "wheels",
+        "road_input": "wheels" if run.has_road else "none",
         "units": units,
     }
-    if run.road.jump_ts.shape[0]:
+    if run.speed is not None:
+        meta["speed"] = float(run.speed)
+    if run.wheelbase is not None:
+        meta["wheelbase"] = float(run.wheelbase)
+    if run.has_road and run.road.jump_ts.shape[0]:
         meta["jump_times"] = [float(t) for t in np.asarray(run.road.jump_ts)]
     if sensors:
         meta["sensors"] = dict(sensors)
@@ -1046,6 +1094,20 @@ def save_ride_data(
 
 
 def _layout_of(run: RideRun) -> str:
+    if not run.has_road:
+        # without a road the channels tell the layout: the per-corner ones are the layout's own
+        fits = [n for n, spec in _LAYOUTS.items() if all(c in spec.channels for c in run.channels)]
+        if len(fits) == 1:
+            return fits[0]
+        raise ValueError(
+            f"run {run.name!r}: a run without a road has its layout read from its channels "
+            f"{run.channels}, and "
+            + (
+                f"they fit several layouts ({', '.join(fits)}); add a per-wheel channel."
+                if fits
+                else "they fit no ride-data layout's channels."
+            )
+        )
     for name, layout in _LAYOUTS.items():
         if run.road.wheel_names == layout.wheel_names:
             return name
