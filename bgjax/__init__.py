@@ -7,13 +7,18 @@ Nothing here changes JAX's global configuration: enable float64 yourself
 
 from ._design import (
     AssemblyGuard as AssemblyGuard,
+    CurveTarget as CurveTarget,
     DesignProblem as DesignProblem,
     DesignResult as DesignResult,
+    GeometryDesignResult as GeometryDesignResult,
     ParetoResult as ParetoResult,
     assembly_margins as assembly_margins,
     design as design,
+    design_geometry as design_geometry,
     pareto_front as pareto_front,
+    plot_kinematic_curves as plot_kinematic_curves,
     write_design_report as write_design_report,
+    write_geometry_report as write_geometry_report,
 )
 from ._identify import (
     RIDE_DATA_UNITS as RIDE_DATA_UNITS,
