@@ -10,13 +10,17 @@ The unknowns are the named free link lengths and hardpoint coordinates of a corn
   in one `vmap`, the rates rows of `A_m`);
 - per assembly margin of [`bgjax.assembly_margins`][] at every travel point (the design's
   guard, [`bgjax.AssemblyGuard`][]), a barrier `√ω · (1 − s)² / s` for `s = m / width < 1`
-  and 0 beyond (C¹ at `s = 1`, infinite at the boundary).
+  and 0 beyond (C¹ at `s = 1`, infinite at the boundary); not on the loop conditioning (the
+  reciprocal condition number of `I − Y_D`), which the kinematics layer computes without a
+  derivative: that margin is kept by rejection alone.
 
 A trial point where any margin at any travel point is not positive (or a pose cannot be
 built) has non-finite residuals, which the Levenberg–Marquardt trust region of optimistix
 rejects; the start must be assemblable with margin, so every accepted iterate is. Free
 lengths move in log space (they stay positive), coordinates and `rho4` linearly, scaled by
-the start's arm length `r4`.
+the start's arm length `r4`. The Jacobian is forward mode: through the poses (the 4-bar
+solved with its inputs held, then one Newton step from the solution, which carries the
+implicit-function theorem's derivatives) and `A_m`.
 """
 
 from __future__ import annotations
@@ -65,6 +69,9 @@ DEFAULT_TOLERANCES: dict[str, float] = {
     "roll_centre_height": 1e-3,  # m
     "wheel_rate": 1e2,  # N/m
 }
+
+_LOOP_MARGIN = "loop conditioning (rcond of I - Y_D)"
+_TARGETABLE = tuple(DEFAULT_TOLERANCES)  # wheel_rate last: present only with a spring rate
 
 # How the table shows each curve: (unit, factor from SI).
 _DISPLAY = {
@@ -232,7 +239,9 @@ class GeometryDesignResult:
 
 
 class _Target(eqx.Module):
-    name: str = eqx.field(static=True)
+    # The curve is picked by a dynamic index, so that designs with other target names (and
+    # the same counts) reuse the compiled solve.
+    index: Array
     at_design: bool = eqx.field(static=True)
     value: Float[Array, "..."]
     scale: Float[Array, ""]  # weight / tolerance (/ √n for a curve)
@@ -250,7 +259,6 @@ class _GeometryProblem(eqx.Module):
     spring_rate: Float[Array, ""] | None
     size: Float[Array, ""]
     targets: tuple[_Target, ...]
-    start_angles: Float[Array, "n1 3"] | None  # the double wishbone's, at every height
     tolerance: float = eqx.field(static=True)
     loop_tolerance: float = eqx.field(static=True)
     barrier_weight: float = eqx.field(static=True)
@@ -270,57 +278,60 @@ class _GeometryProblem(eqx.Module):
                                 wheel_radius=self.wheel_radius, spring_rate=self.spring_rate,
                                 design_travel=self.heights[0], as_dataset=False)  # fmt: skip
 
-    def margins(self, s) -> tuple[dict, Float[Array, "n1 k"], Float[Array, "n1 3"] | None]:
-        """Every assembly margin at every height: (name → (n1,), stacked (n1, k), the double
-        wishbone's solved 4-bar angles or None)."""
+    def margins(self, s) -> tuple[dict, Float[Array, "n1 k"]]:
+        """Every assembly margin at every height: (name → (n1,), stacked (n1, k))."""
+        if isinstance(s, SwingAxleSuspension):  # closed form
 
-        def at(h):
-            moved = eqx.tree_at(lambda m: m.G_z, s, h)
-            return _swing_axle_margins(moved, self.tolerance, self.loop_tolerance)
+            def at(h):
+                moved = eqx.tree_at(lambda m: m.G_z, s, h)
+                return _swing_axle_margins(moved, self.tolerance, self.loop_tolerance)
 
-        if isinstance(s, SwingAxleSuspension):  # closed form: nothing can fail to solve
             named = jax.vmap(at)(self.heights)
-            return named, jnp.stack([jnp.asarray(v, float) for v in named.values()], axis=1), None
-        # The 4-bar is solved without gradients (its inputs held constant: the root find is
-        # not differentiated), then rebuilt by one Newton step from that solution, whose
-        # derivatives are those of the implicit-function theorem (as kinematic_curves does).
-        frozen = jax.lax.stop_gradient(s)
-        g0 = frozen.geometry
+        else:
+            # The 4-bar is solved with its inputs held constant (the root find is not
+            # differentiated), then rebuilt by one Newton step from that solution, whose
+            # derivatives are the implicit-function theorem's (as kinematic_curves does). Where
+            # it does not close, the margins are -1 and their derivatives are never used.
+            frozen = jax.lax.stop_gradient(s)
+            g = frozen.geometry
 
-        def solve(h):
-            return g0._solve_angles(frozen.J, frozen.E, h, g0.default_guess(frozen.J, frozen.E, h))
+            def solve(h):
+                return g._solve_angles(
+                    frozen.J, frozen.E, h, g.default_guess(frozen.J, frozen.E, h)
+                )
 
-        angles, closed = jax.vmap(solve)(self.heights)
-        ok = jnp.all(closed)
-        # A pose that does not exist has no derivative: the start (assemblable) stands in.
-        safe = jax.tree.map(lambda a, b: jnp.where(ok, a, b), s, jax.lax.stop_gradient(self.start))
-        angles = jax.lax.stop_gradient(jnp.where(ok, angles, self.start_angles))
+            angles, closed = jax.vmap(solve)(self.heights)
 
-        def at(h, a):
-            return _double_wishbone_margins_at(safe, h, a, self.tolerance, self.loop_tolerance)
+            def at(h, a):
+                return _double_wishbone_margins_at(s, h, a, self.tolerance, self.loop_tolerance)
 
-        named = jax.vmap(at)(self.heights, angles)
-        named = {k: jnp.where(ok & closed, v, -1.0) for k, v in named.items()}
-        return named, jnp.stack([jnp.asarray(v, float) for v in named.values()], axis=1), angles
+            named = jax.vmap(at)(self.heights, jax.lax.stop_gradient(angles))
+            named = {k: jnp.where(closed, v, -1.0) for k, v in named.items()}
+        return named, jnp.stack([jnp.asarray(v, float) for v in named.values()], axis=1)
 
     def target_residuals(self, curves) -> Float[Array, " m"]:
         out = []
+        table = jnp.stack([curves[name] for name in _TARGETABLE if name in curves])
         for t in self.targets:
-            c = curves[t.name]
+            c = table[t.index]
             out.append(((c[0] - t.value) * t.scale)[None] if t.at_design
                        else (c[1:] - t.value) * t.scale)  # fmt: skip
         return jnp.concatenate(out)
 
     def residuals(self, theta, args=None) -> Float[Array, " m"]:
         s = self.suspension(theta)
-        return self.assemble(self.curves(s), self.margins(s)[1])
+        return self.assemble(self.curves(s), self.margins(s)[0])
 
-    def assemble(self, curves, m) -> Float[Array, " m"]:
-        """The residual vector from the curves and the stacked margins."""
+    def assemble(self, curves, named) -> Float[Array, " m"]:
+        """The residual vector from the curves and the margins (name → (n1,))."""
+        m = jnp.stack([named[k] for k in sorted(named)], axis=1)
         feasible = jnp.all(m > 0) & jnp.all(curves["valid"]) & curves["design_valid"]
         r = self.target_residuals(curves)
         if self.barrier_weight > 0:
-            u = m.reshape(-1) / self.barrier_width
+            # Not on the loop conditioning: the kinematics layer holds it without derivative
+            # (it only tells where the loop solve degrades), so it is kept by rejection alone.
+            barred = [named[k] for k in sorted(named) if k != _LOOP_MARGIN]
+            u = jnp.stack(barred, axis=1).reshape(-1) / self.barrier_width
             inside = jnp.clip(u, 1e-12, 1.0)
             barrier = jnp.where(u < 1.0, (1.0 - inside) ** 2 / inside, 0.0)
             r = jnp.concatenate([r, math.sqrt(self.barrier_weight) * barrier])
@@ -341,8 +352,9 @@ def _double_wishbone_margins_at(s: DoubleWishboneSuspension, height, angles, tol
     (tests/test_geometry_design.py checks them against `assembly_margins`)."""
     g = s.geometry
     args = (s.J, s.E, height)
-    jac = jax.jacfwd(g._closure)(angles, args)
-    angles = angles - jnp.linalg.solve(jac, g._closure(angles, args))
+    angles = angles - jnp.linalg.solve(jax.jacfwd(g._closure)(angles, args),
+                                       g._closure(angles, args))  # fmt: skip
+    jac = jax.jacfwd(g._closure)(angles, args)  # at the rebuilt angles: they carry θ
     beta5, beta7, beta8 = angles[0], angles[1], angles[2]
     beta6, rho = _column(g.r1, s.L, s.E, beta5)
     state = DoubleWishboneState(
@@ -373,23 +385,21 @@ def _run(problem: _GeometryProblem, solver, max_steps: int):
     zero = jnp.zeros(len(problem.labels))
     start = problem.suspension(zero)
     start_curves = problem.curves(start)
-    start_named, start_m, angles = problem.margins(start)
-    if angles is not None:
-        problem = eqx.tree_at(lambda p: p.start_angles, problem, angles)
+    start_named, _ = problem.margins(start)
     sol = optx.least_squares(problem.residuals, solver, zero, max_steps=max_steps, throw=False)
     designed = problem.suspension(sol.value)
     curves = problem.curves(designed)
-    named, m, _ = problem.margins(designed)
+    named, _ = problem.margins(designed)
     return dict(
         theta=sol.value,
         result=sol.result,
         n_steps=sol.stats["num_steps"],
         start_curves=start_curves,
         start_margins=start_named,
-        start_loss=0.5 * jnp.sum(problem.assemble(start_curves, start_m) ** 2),
+        start_loss=0.5 * jnp.sum(problem.assemble(start_curves, start_named) ** 2),
         curves=curves,
         margins=named,
-        loss=0.5 * jnp.sum(problem.assemble(curves, m) ** 2),
+        loss=0.5 * jnp.sum(problem.assemble(curves, named) ** 2),
     )
 
 
@@ -517,27 +527,28 @@ def _make_targets(targets, n: int, spring_rate) -> tuple:
         if not (math.isfinite(t.weight) and t.weight > 0):
             raise ValueError(f"target {name!r}: weight must be positive, got {t.weight!r}")
         scale = t.weight / tolerance / (1.0 if at_design else math.sqrt(n))
-        target = _Target(name=name, at_design=at_design, value=jnp.asarray(value),
+        index = jnp.asarray(_TARGETABLE.index(name))
+        target = _Target(index=index, at_design=at_design, value=jnp.asarray(value),
                          scale=jnp.asarray(scale))  # fmt: skip
-        out.append((target, tolerance, float(t.weight)))
+        out.append((name, target, tolerance, float(t.weight)))
     return tuple(out)
 
 
 def _check_targets(specs, start_curves) -> None:
     """What the start's curves tell about the targets: a motion ratio of the other sign, an
     instant centre at infinity."""
-    for t, _, _ in specs:
-        start = np.asarray(start_curves[t.name])
+    for name, t, _, _ in specs:
+        start = np.asarray(start_curves[name])
         value = np.asarray(t.value)
-        if t.name == "motion_ratio" and np.any(value * start[0] < 0):
+        if name == "motion_ratio" and np.any(value * start[0] < 0):
             raise ValueError(
                 f"target 'motion_ratio' {np.ravel(value)[0]:g} has the opposite sign of the "
                 f"start geometry's ({start[0]:.3g}): the motion ratio is d(damper length)/"
                 "d(travel), negative where the damper shortens in bump; give it with that sign"
             )
-        if t.name.startswith("instant_centre") and np.any(np.isnan(start)):
+        if name.startswith("instant_centre") and np.any(np.isnan(start)):
             raise ValueError(
-                f"target {t.name!r}: the start geometry's arms are parallel (the instant centre "
+                f"target {name!r}: the start geometry's arms are parallel (the instant centre "
                 "is at infinity); target roll_centre_height instead, or start from arms that meet"
             )
 
@@ -571,6 +582,31 @@ def _unassemblable(problem, s, curves, named, label: str) -> str | None:
                 f"AssemblyGuard.tolerance = {problem.tolerance:g})"
             )
     return None
+
+
+def _build_problem(suspension, targets, free, travel, wheel_radius, spring_rate, guard):
+    """The problem (names checked) and the targets' `(target, tolerance, weight)`."""
+    labels, kinds = _expand_free(suspension, free)
+    wheel = _WHEEL[type(suspension)]
+    base = float(getattr(suspension, wheel))
+    heights = jnp.asarray(np.concatenate([[base], base + travel]))
+    problem = _GeometryProblem(
+        start=suspension,
+        labels=labels,
+        kinds=kinds,
+        heights=heights,
+        wheel_radius=jnp.asarray(float(wheel_radius)),
+        spring_rate=None if spring_rate is None else jnp.asarray(float(spring_rate)),
+        size=jnp.asarray(float(suspension.geometry.r4)),
+        targets=(),
+        tolerance=float(guard.tolerance),
+        loop_tolerance=float(guard.loop_tolerance),
+        barrier_weight=float(guard.barrier_weight),
+        barrier_width=float(guard.barrier_width),
+    )
+    specs = _make_targets(targets, travel.size, spring_rate)
+    problem = dataclasses.replace(problem, targets=tuple(t for _, t, _, _ in specs))
+    return problem, specs
 
 
 def design_geometry(
@@ -646,29 +682,9 @@ def design_geometry(
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     guard = AssemblyGuard(barrier_weight=1e-4) if assembly is None else assembly
     solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10) if solver is None else solver
-    labels, kinds = _expand_free(suspension, free)
-    wheel = _WHEEL[type(suspension)]
-    base = float(getattr(suspension, wheel))
-    heights = jnp.asarray(np.concatenate([[base], base + travel]))
-    problem = _GeometryProblem(
-        start=suspension,
-        labels=labels,
-        kinds=kinds,
-        heights=heights,
-        wheel_radius=jnp.asarray(float(wheel_radius)),
-        spring_rate=None if spring_rate is None else jnp.asarray(float(spring_rate)),
-        size=jnp.asarray(float(suspension.geometry.r4)),
-        targets=(),
-        start_angles=None
-        if isinstance(suspension, SwingAxleSuspension)
-        else (jnp.zeros((travel.size + 1, 3))),  # fmt: skip
-        tolerance=float(guard.tolerance),
-        loop_tolerance=float(guard.loop_tolerance),
-        barrier_weight=float(guard.barrier_weight),
-        barrier_width=float(guard.barrier_width),
-    )
-    specs = _make_targets(targets, travel.size, spring_rate)
-    problem = dataclasses.replace(problem, targets=tuple(t for t, _, _ in specs))
+    problem, specs = _build_problem(suspension, targets, free, travel, wheel_radius,
+                                    spring_rate, guard)  # fmt: skip
+    labels, base = problem.labels, float(problem.heights[0])
     out = jax.device_get(_run(problem, solver, max_steps))
     start_curves, curves = out["start_curves"], out["curves"]
     reason = _unassemblable(problem, suspension, start_curves, out["start_margins"],
@@ -691,8 +707,8 @@ def design_geometry(
         )
 
     table = {}
-    for t, tolerance, weight in specs:
-        before, after = np.asarray(start_curves[t.name]), np.asarray(curves[t.name])
+    for name, t, tolerance, weight in specs:
+        before, after = np.asarray(start_curves[name]), np.asarray(curves[name])
         value = np.asarray(t.value)
         if t.at_design:
             b, a = float(before[0]), float(after[0])
@@ -702,7 +718,7 @@ def design_geometry(
             eb = float(np.sqrt(np.mean((before[1:] - value) ** 2)))
             ea = float(np.sqrt(np.mean((after[1:] - value) ** 2)))
             entry = dict(value=value, at="travel", before=before[1:], after=after[1:])
-        table[t.name] = dict(**entry, tolerance=tolerance, weight=weight, error_before=eb,
+        table[name] = dict(**entry, tolerance=tolerance, weight=weight, error_before=eb,
                              error_after=ea, met=bool(ea <= tolerance))  # fmt: skip
     return GeometryDesignResult(
         suspension=designed,
