@@ -27,8 +27,17 @@ def _format_matrix(a, rows, cols) -> str:
 
 
 def kinematics(args: argparse.Namespace) -> int:
-    """A_m of both suspensions at a default pose, checked against autodiff."""
+    """A_m of both suspensions at a default pose, checked against autodiff; with `--curves`
+    the kinematic curves of a vehicle's corner modules, with `--design` a geometry design."""
     _enable_x64()
+    if args.curves and args.design is not None:
+        raise _UsageError("--curves and --design are two tasks; give one of them")
+    if args.curves:
+        return _curves_command(args)
+    if args.design is not None:
+        return _geometry_command(args)
+    if args.vehicle is not None:
+        raise _UsageError("--vehicle goes with --curves or --design")
     import jax
 
     import bgjax
@@ -83,6 +92,217 @@ def _kinematic_checks(axle, dw):
     jac_dw = jax.jacfwd(lambda y: dw.position_outputs(y[0:2], y[2:4], y[4:6], y[6]))(x)
     return ((st, a_sa, jnp.max(jnp.abs(a_sa - jac))),
             (st_dw, a_dw, jnp.max(jnp.abs(a_dw - jac_dw))))  # fmt: skip
+
+
+# `bgjax kinematics --curves / --design`: corner modules of a full car
+_MECHANISMS = {"swing-axle": "SwingAxleSuspension", "double-wishbone": "DoubleWishboneSuspension"}
+_AXLE_PARTNER = {"FL": "FR", "FR": "FL", "RL": "RR", "RR": "RL"}
+
+
+def _parse_travel(text: str):
+    """`from:to[:points]` in metres from the design position, e.g. `-0.08:0.08:17`."""
+    parts = text.split(":")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not values[0] < values[1]:
+        raise _UsageError(f"--travel must be FROM:TO[:POINTS] in metres, FROM < TO, got {text!r}")
+    points = int(values[2]) if len(values) == 3 else 17
+    if len(values) == 3 and (points != values[2] or points < 2):
+        raise _UsageError(f"--travel: POINTS must be an integer >= 2, got {parts[2]!r}")
+    return np.linspace(values[0], values[1], points)
+
+
+def _corner_modules(vehicle, label: str) -> dict:
+    """Corner name → geometry module (swing axle, double wishbone) of a full car."""
+    import bgjax
+
+    if not isinstance(vehicle, bgjax.FullCar):
+        raise _UsageError(
+            f"{label} holds a {type(vehicle).__name__}, which has no corner modules; "
+            "kinematic curves are of a full car's swing-axle or double-wishbone corners "
+            "(bgjax vehicle --suspensions double-wishbone writes one)"
+        )
+    kinds = (bgjax.SwingAxleSuspension, bgjax.DoubleWishboneSuspension)
+    return {c: s for c, s in zip(bgjax.CORNERS, vehicle.suspensions or ()) if isinstance(s, kinds)}
+
+
+def _points(module) -> dict:
+    import bgjax
+
+    names = ("L", "E") if isinstance(module, bgjax.SwingAxleSuspension) else ("J", "L", "E")
+    return {n: np.asarray(getattr(module, n)) for n in names}
+
+
+def _wheel_height(module) -> float:
+    import bgjax
+
+    return float(module.G_z if isinstance(module, bgjax.SwingAxleSuspension) else module.R_z)
+
+
+def _curves_command(args) -> int:
+    from pathlib import Path
+
+    import jax
+
+    import bgjax
+
+    out = Path(args.out or "kinematic_curves.png")
+    if out.exists() and not args.force:
+        raise _UsageError(f"{out} exists; pass --force to replace it")
+    travel = _parse_travel(args.travel)
+    if args.vehicle is None:
+        modules = {
+            name: bgjax.example_full_car(name).suspensions[0] for name in _MECHANISMS
+        }  # the example car's corners
+    else:
+        vehicle = bgjax.load_vehicle(args.vehicle)
+        corners = _corner_modules(vehicle, f"--vehicle {args.vehicle}")
+        if not corners:
+            raise _UsageError(
+                f"--vehicle {args.vehicle}: no corner has a geometry module (swing axle or "
+                "double wishbone); its corners are direct suspensions, without kinematic curves"
+            )
+        # Corners that hold the same module share one curve (a mirrored axle).
+        groups = {}
+        for corner, module in corners.items():
+            key = repr([np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(module)])
+            groups.setdefault(key, ([], module))[0].append(corner)
+        modules = {",".join(names): module for names, module in groups.values()}
+    datasets = {}
+    for label, module in modules.items():
+        base = _wheel_height(module)
+        ds = bgjax.kinematic_curves(module.geometry, travel=base + travel, **_points(module),
+                                    wheel_radius=args.wheel_radius, design_travel=base)  # fmt: skip
+        datasets[f"{label} ({type(module.geometry).__name__})"] = ds
+        print(f"{label}: {type(module.geometry).__name__}, wheel travel from the design position")
+        print("  travel [mm]  camber [deg]  camber gain [deg/10mm]  roll centre [mm]  motion ratio")
+        for i in sorted({0, travel.size // 2, travel.size - 1}):
+            print(
+                f"  {1e3 * travel[i]:+11.1f}  {np.degrees(float(ds['camber'][i])):12.3f}  "
+                f"{np.degrees(float(ds['camber_gain'][i])) * 0.01:22.3f}  "
+                f"{1e3 * float(ds['roll_centre_height'][i]):16.1f}  "
+                f"{float(ds['motion_ratio'][i]):12.4f}"
+            )
+    bgjax.plot_kinematic_curves(datasets, out, overwrite=args.force,
+                                title="kinematic curves over the wheel travel")  # fmt: skip
+    print(f"curves plotted to {out}")
+    return 0
+
+
+_DESIGN_KEYS = ("mechanism", "corner", "travel", "wheel_radius", "spring_rate", "free", "targets")
+
+
+def _read_design(path: str) -> dict:
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            spec = json.load(f)
+    except json.JSONDecodeError as error:
+        raise _UsageError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(spec, dict):
+        raise _UsageError(f"{path}: expected a JSON object with {', '.join(_DESIGN_KEYS)}")
+    unknown = sorted(set(spec) - set(_DESIGN_KEYS))
+    if unknown:
+        raise _UsageError(
+            f"{path}: unknown key(s) {', '.join(map(repr, unknown))}; the keys are "
+            f"{', '.join(_DESIGN_KEYS)}"
+        )
+    for key in ("free", "targets"):
+        if key not in spec:
+            raise _UsageError(f"{path}: {key!r} is missing")
+    return spec
+
+
+def _design_targets(spec: dict, path: str) -> dict:
+    import bgjax
+
+    if not isinstance(spec["targets"], dict):
+        raise _UsageError(f"{path}: 'targets' must be an object of curve name to target")
+    out = {}
+    for name, t in spec["targets"].items():
+        if isinstance(t, dict):
+            extra = sorted(set(t) - {"value", "tolerance", "weight"})
+            if extra or "value" not in t:
+                raise _UsageError(
+                    f"{path}: target {name!r} takes value, tolerance and weight"
+                    + (f", not {', '.join(map(repr, extra))}" if extra else "; value is missing")
+                )
+            out[name] = bgjax.CurveTarget(t["value"], t.get("tolerance"), t.get("weight", 1.0))
+        elif isinstance(t, int | float | list) and not isinstance(t, bool):
+            out[name] = t
+        else:
+            raise _UsageError(f"{path}: target {name!r} must be a number, a list or an object")
+    return out
+
+
+def _design_travel(spec: dict, path: str):
+    travel = spec.get("travel", {"from": -0.08, "to": 0.08, "points": 17})
+    if isinstance(travel, dict):
+        if set(travel) - {"from", "to", "points"} or not {"from", "to"} <= set(travel):
+            raise _UsageError(f'{path}: \'travel\' is {{"from", "to", "points"}} or a list')
+        return _parse_travel(f"{travel['from']}:{travel['to']}:{travel.get('points', 17)}")
+    if isinstance(travel, list):
+        return np.asarray(travel, dtype=float)
+    raise _UsageError(f'{path}: \'travel\' is {{"from", "to", "points"}} or a list [m]')
+
+
+def _geometry_command(args) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    import bgjax
+
+    path = args.design
+    out = Path(args.out or "bgjax-geometry")
+    if out.exists() and not args.force:
+        raise _UsageError(f"output folder {out} exists; pass --force to replace it")
+    spec = _read_design(path)
+    if args.vehicle is None:
+        mechanism = spec.get("mechanism", "double-wishbone")
+        if mechanism not in _MECHANISMS:
+            raise _UsageError(
+                f"{path}: 'mechanism' must be {' or '.join(map(repr, _MECHANISMS))}, "
+                f"got {mechanism!r}"
+            )
+        vehicle = bgjax.example_full_car(mechanism)
+        label = f"the example {mechanism} car"
+    else:
+        vehicle = bgjax.load_vehicle(args.vehicle)
+        label = f"--vehicle {args.vehicle}"
+    corner = spec.get("corner", "FL")
+    if corner not in bgjax.CORNERS:
+        raise _UsageError(f"{path}: 'corner' must be one of {', '.join(bgjax.CORNERS)}, got "
+                          f"{corner!r}")  # fmt: skip
+    corners = _corner_modules(vehicle, label)
+    if corner not in corners:
+        raise _UsageError(f"{label}: corner {corner} has no geometry module to design")
+    free = spec["free"]
+    if not isinstance(free, list):
+        raise _UsageError(f'{path}: \'free\' must be a list of names, e.g. ["J", "r5"]')
+    result = bgjax.design_geometry(
+        corners[corner],
+        targets=_design_targets(spec, path),
+        free=free,
+        travel=_design_travel(spec, path),
+        wheel_radius=float(spec.get("wheel_radius", 0.3)),
+        spring_rate=None if spec.get("spring_rate") is None else float(spec["spring_rate"]),
+    )
+    print(result.format_table())
+    # The designed module at the corner and its axle partner (the full car mirrors it).
+    suspensions = list(vehicle.suspensions)
+    for c in (corner, _AXLE_PARTNER[corner]):
+        if c in corners:
+            suspensions[bgjax.CORNERS.index(c)] = result.suspension
+    designed = dataclasses.replace(vehicle, suspensions=suspensions)
+    extra = {"targets_file": str(path), "corner": corner}
+    if args.vehicle is not None:
+        extra["vehicle"] = str(args.vehicle)
+    bgjax.write_geometry_report(out, result, vehicle=designed, force=args.force, extra=extra)
+    print(f"report written to {out}/ (vehicle.json: the car with the designed {corner} axle)")
+    return 0 if result.met else 1
 
 
 _MODELS = {
@@ -522,8 +742,40 @@ def main(argv: list[str] | None = None) -> int:
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser(
-        "kinematics", parents=[common], help="kinematic matrices of both suspensions, checked"
+        "kinematics",
+        parents=[common],
+        help="kinematic matrices of both suspensions, checked; kinematic curves; geometry design",
     )
+    p.add_argument(
+        "--curves",
+        action="store_true",
+        help="plot the kinematic curves of the --vehicle file's corner modules (default: the "
+        "example swing axle and double wishbone)",
+    )
+    p.add_argument(
+        "--design",
+        default=None,
+        metavar="TARGETS.json",
+        help="design a corner's geometry to the targets in this JSON file and write its report",
+    )
+    p.add_argument(
+        "--vehicle", default=None, help="vehicle file (JSON or TOML) whose corners to use"
+    )
+    p.add_argument(
+        "--travel",
+        default="-0.08:0.08:17",
+        help="--curves: wheel travel FROM:TO[:POINTS] from the design position [m]",
+    )
+    p.add_argument(
+        "--wheel-radius", type=float, default=0.3, help="--curves: wheel radius [m] (default 0.3)"
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="--curves: the PNG file (default kinematic_curves.png); --design: the report "
+        "folder (default bgjax-geometry)",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=kinematics)
     p = sub.add_parser("fit", parents=[common], help="fit suspension parameters to ride data")
     p.add_argument(
