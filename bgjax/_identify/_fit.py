@@ -88,6 +88,14 @@ class FitResult:
     - `whiteness`: per run, per channel, the residuals' lag-1 autocorrelation and Ljung–Box
       test (`{"lag1_autocorrelation", "ljung_box_q", "ljung_box_lags", "ljung_box_p"}`).
     - `channels`, `weights`, `band`: what the loss was made of, per run.
+    - `road`: `"measured"`, or `"estimated"` for runs without a road (`road_input: "none"`),
+      fitted by maximum likelihood with the road latent. Then also: `road_estimates`, per run
+      a [`bgjax.RoadEstimateResult`][] (the smoothed road under each wheel with its band, the
+      roughness `G_d(n0)` with its interval, the road class, the IRI); `noise_std`, per
+      channel the sensor noise's standard deviation with its 95 % interval; `log_likelihood`;
+      `predictions`, per run the filter's one-step prediction of each sample; `residuals`
+      are then the standardised innovations, `loss` the mean negative log-likelihood per
+      measured value, and `covariance_method` `"observed information"`.
     """
 
     model: object
@@ -118,6 +126,11 @@ class FitResult:
     channels: tuple[tuple[str, ...], ...] = ()
     weights: dict = field(default_factory=dict)
     band: tuple[float, float] | None = None
+    road: str = "measured"
+    road_estimates: tuple = ()
+    noise_std: dict = field(default_factory=dict)
+    log_likelihood: float | None = None
+    predictions: tuple = ()
 
     def intervals(
         self, level: float = 0.95, *, simultaneous: bool = False
@@ -140,9 +153,14 @@ class FitResult:
         runs = [runs] if isinstance(runs, RideRun) else list(runs)
         if len(runs) != len(self.run_names):
             raise ValueError(f"the fit had {len(self.run_names)} runs, got {len(runs)}")
+        if self.road == "estimated":
+            # Without a measured road: on the smoothed road, from the smoothed first state.
+            roads = [e.wheel_inputs for e in self.road_estimates]
+        else:
+            roads = [r.road for r in runs]
         return [
-            simulate(self.model, r.road, outputs=r.channels, initial_state=x0).outputs
-            for r, x0 in zip(runs, self.initial_states)
+            simulate(self.model, road, outputs=r.channels, initial_state=x0).outputs
+            for r, road, x0 in zip(runs, roads, self.initial_states)
         ]
 
     def table(self) -> list[dict]:
@@ -290,6 +308,11 @@ def fit(
     its initial transient from the parameters), and a `UserWarning` when classical intervals
     rest on residuals that are not white.
     """
+    road_free = _road_free_runs(runs)
+    if road_free:
+        return _fit_without_road(model, runs, free, initial_state, warmup, weights, band,
+                                 covariance, solver, starts, n_starts, max_steps, rtol,
+                                 progress)  # fmt: skip
     runs = _check_runs(model, runs)
     space = ParameterSpace(model, free)
     weights = dict(weights or {})
@@ -508,6 +531,49 @@ def fit(
         weights={c: float(weights.get(c, 1.0)) for r in runs for c in r.channels},
         band=None if band is None else (float(band[0]), float(band[1])),
     )
+
+
+def _road_free_runs(runs) -> bool:
+    """Whether the runs have no measured road (all of them; a mix is an error)."""
+    runs = [runs] if isinstance(runs, RideRun) else list(runs)
+    without = [getattr(r, "road", None) is None for r in runs if isinstance(r, RideRun)]
+    if any(without) and not all(without):
+        names = [r.name for r, w in zip(runs, without) if w]
+        raise ValueError(
+            f"runs {names} have no road and the others do: fit runs with a measured road and "
+            "runs without one separately"
+        )
+    return bool(without) and all(without)
+
+
+def _fit_without_road(
+    model, runs, free, initial_state, warmup, weights, band, covariance, solver, starts,
+    n_starts, max_steps, rtol, progress,
+) -> FitResult:  # fmt: skip
+    """`fit` for runs without a road: maximum likelihood with the road latent
+    (`_road_free_fit`). Options of the least-squares route that have no meaning here are
+    refused rather than ignored."""
+    from ._road_free_fit import fit_without_road
+
+    runs = [runs] if isinstance(runs, RideRun) else list(runs)
+    refused = {
+        "initial_state": not (isinstance(initial_state, str) and initial_state == "estimate"),
+        "weights": bool(weights),
+        "band": band is not None,
+        "covariance": covariance != "hac",
+        "solver": solver is not None,
+        "starts": starts is not None or n_starts != 1,
+    }
+    bad = [name for name, given in refused.items() if given]
+    if bad:
+        raise ValueError(
+            f"{', '.join(bad)}: not available for runs without a road, which are fitted by "
+            "maximum likelihood with the road estimated (the initial state from the filter's "
+            "stationary prior, the intervals from the observed information)"
+        )
+    fields = fit_without_road(model, runs, free=free, warmup=warmup, max_steps=max_steps,
+                              rtol=rtol, progress=progress)  # fmt: skip
+    return FitResult(**fields, state_names=_state_names(model))
 
 
 def _state_names(model) -> tuple[str, ...]:

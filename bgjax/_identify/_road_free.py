@@ -133,26 +133,174 @@ def random_walk_rate(
 # Road models: `r_{k+1} = Φ_r r_k + G_r e_k`, heights under the wheels `z_k = W r_k`.
 
 
-class _RandomWalkTracks(eqx.Module):
-    """Each track one random walk on the sample grid; wheel `i` on track `track_of_wheel[i]`,
-    with no delay (quarter car; roll-plane half car). A delay line for the full car's rear
-    wheels (wheelbase `= d·v·h`) would keep each track's last `d + 1` samples as a shift
-    register: `Φ_r` the shift with the random walk at its head, `G_r` into the head, `W`
-    the head for front wheels and the tail for rear ones, `level` ones down each register;
-    everything downstream reads only these four matrices."""
+def _head_model(rate, speed, band, dtype):
+    """The head's continuous model `ṡ = F s + L ξ` (`ξ` white of intensity 1) in time, for a
+    road of slope PSD `σ² = 2π² n0² G_d(n0)` per metre (`rate = σ² v`):
+
+    - `band = (0, None)`: the random walk, `s = z`, `F = 0`, `L = sqrt(q)`;
+    - `band = (n_lo, None)`: an Ornstein–Uhlenbeck height, `F = −2π n_lo v`;
+    - `band = (n_lo, n_hi)`: `s = [z, z']`, the slope a first-order low-pass of white noise,
+      `ż = v (z' − α z)`, `ż' = −β v z' + β sqrt(q) ξ` (`α = 2π n_lo`, `β = 2π n_hi`): the
+      height's PSD `G_d(n0) n0²·β²/((n² + (α/2π)²)(4π²n² + β²))·4π²`, ISO 8608's between the
+      band edges, flat below `n_lo` and falling as `n⁻⁴` above `n_hi`."""
+    lo, hi = band
+    alpha = 2.0 * math.pi * lo
+    if hi is None:
+        return (jnp.full((1, 1), -alpha * speed, dtype),
+                jnp.sqrt(rate).reshape(1, 1).astype(dtype))  # fmt: skip
+    beta = 2.0 * math.pi * hi
+    zero = jnp.zeros((), dtype)
+    f = jnp.stack([jnp.stack([-alpha * speed + zero, speed + zero]),
+                   jnp.stack([zero, -beta * speed + zero])])  # fmt: skip
+    l_ = jnp.stack([zero, beta * jnp.sqrt(rate)]).reshape(2, 1)
+    return f, l_
+
+
+def _discretised(f, l_, tau):
+    """`(Φ, Q)` of `ṡ = F s + L ξ` over `tau`, exactly (Van Loan: `expm` of the block
+    `[[−F, L Lᵀ], [0, Fᵀ]] τ` holds `Φ⁻¹ Q` top right and `Φᵀ` bottom right)."""
+    m = f.shape[0]
+    block = jnp.block([[-f, l_ @ l_.T], [jnp.zeros_like(f), f.T]]) * tau
+    e = jax.scipy.linalg.expm(block)
+    phi = e[m:, m:].T
+    return phi, _symmetric(phi @ e[:m, m:])
+
+
+class _RoadTracks(eqx.Module):
+    """The road state of each track: the track's head (its height, and with an upper band
+    edge its slope, under the leading wheel) and, for wheels that meet the same road later,
+    a register of past heights.
+
+    Wheel `i` runs on track `track_of_wheel[i]`, `delay_of_wheel[i]` samples behind the
+    head (the full car's rear wheels, a wheelbase `L` behind at speed `v`: `L/(v·h)`). A
+    whole-sample delay `d` reads the register `d` places down (the head's past heights,
+    shifted one place per step). A delay `d + f` with a fraction `0 < f < 1` meets points
+    between the head's samples: passing from `s_{k−1}` to `s_k` the head first passes
+    `s_k − f·Δ`, so each step is two sub-steps (`(1 − f) h`, then `f h`, each with its own
+    increment), the first of which yields the road at that point exactly (no interpolation:
+    a random road between two samples is not the line between them); the register holds
+    those points, and the wheel reads the one `d` places down. One fraction per track (the
+    layouts here have at most one delayed axle)."""
 
     track_of_wheel: tuple[int, ...] = eqx.field(static=True)
+    delay_of_wheel: tuple[float, ...] = eqx.field(static=True)
+    band: tuple[float, float | None] = eqx.field(static=True, default=(0.0, None))
 
     @property
     def n_tracks(self) -> int:
         return max(self.track_of_wheel) + 1
 
-    def matrices(self, dtype):
-        n = self.n_tracks
-        eye = jnp.eye(n, dtype=dtype)
-        wheel = jnp.asarray(np.eye(n)[np.asarray(self.track_of_wheel)], dtype=dtype)
-        # (Φ_r, G_r, W, level): level maps a constant height per track to the road state.
-        return eye, eye, wheel, eye
+    @property
+    def head_size(self) -> int:
+        return 1 if self.band[1] is None else 2
+
+    def _split(self, delay):
+        whole = math.floor(delay + 1e-9)
+        frac = delay - whole
+        return whole, (frac if 1e-9 < frac < 1 - 1e-9 else 0.0)
+
+    def layout(self):
+        """Per track `(register length, fraction)`."""
+        out = []
+        for t in range(self.n_tracks):
+            splits = [self._split(d) for w, d in zip(self.track_of_wheel, self.delay_of_wheel)
+                      if w == t]  # fmt: skip
+            fractions = {f for _, f in splits if f}
+            if len(fractions) > 1:
+                raise ValueError(
+                    f"track {t}: wheels with different fractional delays {sorted(fractions)} "
+                    "(in samples) are not supported"
+                )
+            frac = fractions.pop() if fractions else 0.0
+            if frac and any(whole > 0 and not f for whole, f in splits):
+                raise ValueError(
+                    f"track {t}: a whole-sample delay beside a fractional one is not supported"
+                )
+            longest = max(whole for whole, _ in splits)
+            out.append((longest + 1 if frac else longest, frac))
+        return out
+
+    @property
+    def register_lengths(self) -> tuple[int, ...]:
+        """States per track: the head, then its register."""
+        return tuple(self.head_size + n for n, _ in self.layout())
+
+    def state_names(self) -> tuple[str, ...]:
+        names = []
+        for t, (n_reg, frac) in enumerate(self.layout()):
+            names.append(f"road_track_{t}")
+            if self.head_size == 2:
+                names.append(f"road_track_{t}_slope")
+            lag = "point" if frac else "lag"
+            first = 0 if frac else 1
+            names += [f"road_track_{t}_{lag}_{i}" for i in range(first, n_reg + first)]
+        return tuple(names)
+
+    def matrices(self, speed, dt, rate, dtype):
+        """`(Φ_r, G_r, W, level, Q)`: `r_{k+1} = Φ_r r_k + G_r e_k`, `e_k ~ N(0, Q)`; the
+        heights under the wheels `W r_k`; `level` a constant height per track."""
+        layout = self.layout()
+        m = self.head_size
+        lengths = self.register_lengths
+        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+        n_rho = int(sum(lengths))
+        n_e = sum(m * (2 if frac else 1) for _, frac in layout)
+        phi = jnp.zeros((n_rho, n_rho), dtype)
+        g = jnp.zeros((n_rho, n_e), dtype)
+        q = jnp.zeros((n_e, n_e), dtype)
+        level = np.zeros((n_rho, self.n_tracks))
+        rate = jnp.broadcast_to(rate, (self.n_tracks,))
+        first = np.zeros((1, m))
+        first[0, 0] = 1.0
+        first = jnp.asarray(first, dtype)
+        e = 0
+        for t, (start, (n_reg, frac)) in enumerate(zip(offsets, layout)):
+            level[start, t] = 1.0
+            level[start + m : start + m + n_reg, t] = 1.0
+            head = slice(start, start + m)
+            reg = start + m  # the register's first entry
+            f, l_ = _head_model(rate[t], speed, self.band, dtype)
+            for i in range(1, n_reg):  # the register shifts
+                phi = phi.at[reg + i, reg + i - 1].set(1.0)
+            if frac:
+                # Sub-steps (1 − f) h to the point s − fΔ (the register's newest entry),
+                # then f h on to the head's next sample.
+                phi1, q1 = _discretised(f, l_, (1.0 - frac) * dt)
+                phi2, q2 = _discretised(f, l_, frac * dt)
+                phi = phi.at[head, head].set(phi2 @ phi1).at[reg, head].set((first @ phi1)[0])
+                g = (
+                    g.at[head, e : e + m]
+                    .set(phi2)
+                    .at[head, e + m : e + 2 * m]
+                    .set(jnp.eye(m, dtype=dtype))
+                )
+                g = g.at[reg, e : e + m].set(first[0])
+                q = (
+                    q.at[e : e + m, e : e + m]
+                    .set(q1)
+                    .at[e + m : e + 2 * m, e + m : e + 2 * m]
+                    .set(q2)
+                )
+                e += 2 * m
+            else:
+                phi1, q1 = _discretised(f, l_, dt)
+                phi = phi.at[head, head].set(phi1)
+                if n_reg:
+                    phi = phi.at[reg, start].set(1.0)
+                g = g.at[head, e : e + m].set(jnp.eye(m, dtype=dtype))
+                q = q.at[e : e + m, e : e + m].set(q1)
+                e += m
+        wheel = np.zeros((len(self.track_of_wheel), n_rho))
+        for i, (t, delay) in enumerate(zip(self.track_of_wheel, self.delay_of_wheel)):
+            whole, frac = self._split(delay)
+            _, track_frac = layout[t]
+            if track_frac and frac:  # the register's point `whole` places down
+                wheel[i, offsets[t] + m + whole] = 1.0
+            elif whole:  # the head's height `whole` steps ago
+                wheel[i, offsets[t] + m + whole - 1] = 1.0
+            else:
+                wheel[i, offsets[t]] = 1.0
+        return phi, g, jnp.asarray(wheel, dtype), jnp.asarray(level, dtype), q
 
 
 def _check_tracks(track_of_wheel, n_wheels: int) -> tuple[int, ...]:
@@ -266,28 +414,69 @@ def road_state_space(
     roughness: Float[ArrayLike, "*tracks"],
     channels: Sequence[Channel],
     track_of_wheel: Sequence[int] | None = None,
+    delay_of_wheel: Sequence[float] | None = None,
+    band: tuple[float, float | None] | None = None,
 ) -> RoadStateSpace:
     """The exact discrete-time model of a vehicle on a random-walk road (module docstring).
 
     **Arguments:**
 
-    - `model`: a linear vehicle ([`bgjax.QuarterCar`][], [`bgjax.HalfCar`][]) or a
-      [`bgjax.LinearRideModel`][]. Every wheel follows its track with no delay (the full
-      car's rear wheels, which see the front track later, need a delay line: not yet).
+    - `model`: a linear vehicle ([`bgjax.QuarterCar`][], [`bgjax.HalfCar`][],
+      [`bgjax.FullCar`][]) or a [`bgjax.LinearRideModel`][].
     - `dt`: the sample step `h` [s] of the data.
     - `speed`: the forward speed `v` [m/s].
     - `roughness`: ISO 8608 `G_d(n0)` [m³] (waviness 2), one value or one per track.
     - `channels`: the measured channels (see `channel_model`): output names, output channels,
-      or coordinate accelerations such as `"unsprung_acceleration"`.
+      or coordinate accelerations such as `"unsprung_heave_acceleration"`.
     - `track_of_wheel`: the track each road input (wheel) runs on, numbered from 0; default
-      one independent track per wheel. `(0, 0)` puts the half car's two wheels on one road.
+      one independent track per wheel. `(0, 0)` puts the half car's two wheels on one road;
+      a full car is `(0, 1, 0, 1)` (left, right).
+    - `delay_of_wheel`: per wheel, how long after its track's head it meets the same road [s]
+      (a full car's rear wheels: `wheelbase/speed`); default no delay. The road state then
+      holds each track's samples over the longest delay (a delay line), and a delay between
+      two samples interpolates between them. It must be a concrete number, as must `dt`.
+    - `band`: `(n_lo, n_hi)` [cycles/m], the road's band; default `None`, the random walk
+      (ISO 8608's PSD at every `n`). With `n_lo > 0` the head of each track is an
+      Ornstein–Uhlenbeck process (the PSD flat below `n_lo`), which makes the whole model
+      stationary, as a steady-state filter needs; with `n_hi` (or `None`) the road's slope is
+      a first-order low-pass at `n_hi` (one more state per track; the PSD falls as `n⁻⁴`
+      above it), as roads synthesised in ISO 8608's band (`iso8608_profile`) are smooth
+      between its samples while a random walk is rough at every scale.
 
-    **Returns:** a [`RoadStateSpace`][], differentiable in the vehicle's parameters, `dt`,
-    `speed` and `roughness`. No forces act (`F = 0`).
+    **Returns:** a [`RoadStateSpace`][], differentiable in the vehicle's parameters, `dt`
+    (without delays), `speed` (without delays) and `roughness`. No forces act (`F = 0`).
     """
     lm = channel_model(model, channels)
     n_q, _, n_f, n_r = lm.sizes
-    road = _RandomWalkTracks(_check_tracks(track_of_wheel, n_r))
+    tracks = _check_tracks(track_of_wheel, n_r)
+    if delay_of_wheel is None:
+        delays = (0.0,) * n_r
+    else:
+        delays = tuple(delay_of_wheel)
+        if len(delays) != n_r:
+            raise ValueError(
+                f"delay_of_wheel has {len(delays)} entries but the model has {n_r} road inputs"
+            )
+        try:
+            step = float(dt)
+            delays = tuple(float(d) / step for d in delays)
+        except (TypeError, jax.errors.ConcretizationTypeError):
+            raise ValueError("with delay_of_wheel, dt and the delays must be concrete") from None
+        if not all(math.isfinite(d) and d >= 0 for d in delays):
+            raise ValueError(
+                f"delay_of_wheel must be finite and non-negative, got {delay_of_wheel}"
+            )
+    band = (0.0, None) if band is None else band
+    try:
+        lo, hi = band
+        lo, hi = float(lo), (None if hi is None else float(hi))
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be a pair (n_lo, n_hi) in cycles/m, got {band!r}") from None
+    if not (math.isfinite(lo) and lo >= 0) or (
+        hi is not None and not (math.isfinite(hi) and hi > lo)
+    ):
+        raise ValueError(f"band must satisfy 0 <= n_lo < n_hi (cycles/m), got {band!r}")
+    road = _RoadTracks(tracks, delays, (lo, hi))
     roughness = as_float(roughness)
     if roughness.shape not in ((), (road.n_tracks,)):
         raise ValueError(
@@ -298,7 +487,7 @@ def road_state_space(
 
 
 @eqx.filter_jit
-def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RandomWalkTracks):
+def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RoadTracks):
     a, b, c, d = lm.state_space()
     n_q, _, n_f, n_r = lm.sizes
     n_x = 2 * n_q
@@ -306,7 +495,8 @@ def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RandomWa
     b_road, d_z, d_v = b[:, n_f:], d[:, n_f : n_f + n_r], d[:, n_f + n_r :]
     phi, g1, g2 = foh_discretisation(a, b_road, dt)
     g1_z, g1_v, g2_z = g1[:, :n_r], g1[:, n_r:], g2[:, :n_r]
-    phi_r, g_r, wheel, level = road.matrices(dtype)
+    rate = random_walk_rate(roughness, speed)
+    phi_r, g_r, wheel, level, noise_covariance = road.matrices(speed, dt, rate, dtype)
     n_rho, n_w = g_r.shape
     # z_k = W r_k, z_{k+1} = W Φ_r r_k + W G_r e_k, ż_k = (z_{k+1} − z_k)/h:
     # x_{k+1} = Φ x_k + (Γ₁_z − Γ₂_z) z_k + Γ₂_z z_{k+1} + Γ₁_v ż_k.
@@ -318,7 +508,6 @@ def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RandomWa
     noise_input = jnp.concatenate([x_from_e, g_r], axis=0)
     output = jnp.concatenate([c, d_z @ wheel + d_v @ slope_r], axis=1)
     output_noise = d_v @ slope_e
-    rate = jnp.broadcast_to(random_walk_rate(roughness, speed), (n_w,))
     # Static equilibrium on constant road heights: q = K⁻¹ K̄_p z0, q̇ = 0.
     _, _, stiffness = lm.mbk()
     _, road_stiffness, _ = lm.input_matrices()
@@ -330,11 +519,11 @@ def _road_state_space(lm: LinearRideModel, dt, speed, roughness, road: _RandomWa
         noise_input=noise_input,
         output=output,
         output_noise=output_noise,
-        noise_covariance=jnp.diag(rate * dt),
+        noise_covariance=noise_covariance,
         wheel_road=jnp.concatenate([jnp.zeros((n_r, n_x), dtype), wheel], axis=1),
         equilibrium=equilibrium,
         dt=dt,
-        state_names=names + tuple(f"road_track_{j}" for j in range(n_rho)),
+        state_names=names + road.state_names(),
         channel_names=lm.output_names,
         wheel_names=tuple(lm.road_inputs),
         n_vehicle_states=n_x,
@@ -575,6 +764,8 @@ def road_free_log_likelihood(
     noise_variance: Float[ArrayLike, " n_channels"],
     channels: Sequence[Channel],
     track_of_wheel: Sequence[int] | None = None,
+    delay_of_wheel: Sequence[float] | None = None,
+    band: tuple[float, float | None] | None = None,
     initial: AbstractInitialState | None = None,
 ) -> Float[Array, ""]:
     """The exact Gaussian log-likelihood of measured ride channels with the road unknown.
@@ -585,8 +776,8 @@ def road_free_log_likelihood(
 
     **Arguments:**
 
-    - `model`, `dt`, `speed`, `roughness`, `channels`, `track_of_wheel`: as for
-      [`road_state_space`][].
+    - `model`, `dt`, `speed`, `roughness`, `channels`, `track_of_wheel`, `delay_of_wheel`,
+      `band`: as for [`road_state_space`][].
     - `measured`: the channels' samples on the grid of step `dt`, `(n_times, n_channels)`,
       from static equilibrium (accelerations, deflections and tyre loads from their static
       values, as the models' outputs are).
@@ -607,6 +798,8 @@ def road_free_log_likelihood(
         roughness=roughness,
         channels=channels,
         track_of_wheel=track_of_wheel,
+        delay_of_wheel=delay_of_wheel,
+        band=band,
     )
     return _log_likelihood(*arrays)
 
@@ -626,6 +819,8 @@ def road_free_smoother(
     noise_variance: Float[ArrayLike, " n_channels"],
     channels: Sequence[Channel],
     track_of_wheel: Sequence[int] | None = None,
+    delay_of_wheel: Sequence[float] | None = None,
+    band: tuple[float, float | None] | None = None,
     initial: AbstractInitialState | None = None,
 ) -> RoadEstimate:
     """The road under each wheel, estimated from the ride data: Kalman filter forwards, then
@@ -645,6 +840,8 @@ def road_free_smoother(
         roughness=roughness,
         channels=channels,
         track_of_wheel=track_of_wheel,
+        delay_of_wheel=delay_of_wheel,
+        band=band,
     )
     return _smoother(*arrays)
 

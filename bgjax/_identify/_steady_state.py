@@ -1,0 +1,238 @@
+"""The steady-state Kalman filter and smoother of a stationary road-free model.
+
+With a road band (`road_state_space(..., band=(n_lo, n_hi))`, `n_lo > 0`) the vehicle on
+the road is a stationary linear Gaussian system: the filter's covariance converges to the
+solution `P` of the discrete algebraic Riccati equation (DARE)
+
+    P = Φ̃ P Φ̃ᵀ − Φ̃ P Cᵀ (C P Cᵀ + R_η)⁻¹ C P Φ̃ᵀ + Q̃
+
+(of the decorrelated model, [`bgjax._identify._road_free`]). Started from that covariance
+the filter stays there: it is one linear time-invariant recursion, `n²` operations per sample
+instead of the `n³` of a covariance update, and the log-likelihood it gives is *exact* for a
+first state drawn with that covariance (the filter's stationary prior). A run that starts
+from another state (the car at rest) differs in its first samples only, by the filter's
+start-up `S^{-1/2} C F^k P^{1/2}`, which decays with the closed-loop filter `F`: those samples
+are left out of the likelihood (`warmup_samples`: until the start-up is below 1 % of an
+innovation's standard deviation), which makes it the likelihood of the rest given them.
+
+**The DARE** is solved by the structure-preserving doubling algorithm (Chu, Fan, Lin 2005):
+with `A₀ = Φ̃ᵀ`, `G₀ = Cᵀ R_η⁻¹ C`, `H₀ = Q̃`,
+
+    A' = A (I + G H)⁻¹ A,   G' = G + A (I + G H)⁻¹ G Aᵀ,   H' = H + Aᵀ H (I + G H)⁻¹ A,
+
+`H` after `j` steps is the Riccati recursion's covariance after `2^j` samples from zero: the
+convergence is quadratic, and a fixed number of doublings (default 30: 10⁹ samples) makes
+the solve one differentiable program of fixed shape. The smoother's steady covariance solves
+the Stein equation `X = J X Jᵀ + (P_f − J P Jᵀ)` by the same doubling, `X' = X + A X Aᵀ`,
+`A' = A²`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+
+from .._types import Array, Float
+from ._road_free import RoadStateSpace, _decorrelated, _safe_sqrt, _symmetric
+
+__all__ = [
+    "SteadyFilter",
+    "steady_filter",
+    "steady_log_likelihood",
+    "steady_smoother",
+    "warmup_samples",
+]
+
+DOUBLINGS = 30
+
+
+class SteadyFilter(NamedTuple):
+    """The steady-state filter of a [`RoadStateSpace`][] with diagonal sensor noise.
+
+    `predicted` `P` (the DARE's solution) and `filtered` `P_f` covariances, the filter gain
+    `gain` `K = P Cᵀ S⁻¹`, the innovation covariance's Cholesky factor `innovation_factor`
+    (`S = L Lᵀ`), and the recursion of the predicted state `ŝ_{k+1} = closed_loop ŝ_k +
+    data_input y_k`, with `transition` `Φ̃` and `output` `C` of the decorrelated model."""
+
+    predicted: Array
+    filtered: Array
+    gain: Array
+    innovation_factor: Array
+    closed_loop: Array
+    data_input: Array
+    transition: Array
+    output: Array
+
+
+def _riccati_map(p, transition, output, process, measurement):
+    """One step of the filter's Riccati recursion, `Φ P Φᵀ − Φ P Cᵀ S⁻¹ C P Φᵀ + Q`."""
+    factor = jsl.cho_factor(_symmetric(output @ p @ output.T + measurement))
+    pc = output @ p
+    posterior = p - pc.T @ jsl.cho_solve(factor, pc)
+    return _symmetric(transition @ posterior @ transition.T + process)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _dare(transition, output, process, measurement, n_doublings):
+    """The filter DARE's stabilising solution by doubling (module docstring).
+
+    Differentiated implicitly (a custom JVP), not through the doublings: at the fixed point
+    `P = g(P, θ)` the Riccati map's derivative in `P` is the congruence `dP ↦ F dP Fᵀ` with
+    the closed-loop filter `F`, so `dP = Σ_i Fⁱ (∂g/∂θ · dθ) Fⁱᵀ`, one Stein equation solved
+    by the same doubling. The rule is linear in the tangents, so reverse mode (its transpose)
+    and forward-over-reverse Hessians follow from it."""
+    n = transition.shape[0]
+    eye = jnp.eye(n, dtype=transition.dtype)
+    a = transition.T
+    g = _symmetric(output.T @ jsl.cho_solve(jsl.cho_factor(measurement), output))
+    h = _symmetric(process)
+
+    def double(carry, _):
+        a, g, h = carry
+        solved = jnp.linalg.solve(eye + g @ h, jnp.concatenate([a, g], axis=1))
+        wa, wg = solved[:, :n], solved[:, n:]
+        return (a @ wa, _symmetric(g + a @ wg @ a.T), _symmetric(h + a.T @ h @ wa)), None
+
+    (_, _, h), _ = jax.lax.scan(double, (a, g, h), None, length=n_doublings)
+    return h
+
+
+@_dare.defjvp
+def _dare_jvp(n_doublings, primals, tangents):
+    transition, output, process, measurement = primals
+    p = _dare(transition, output, process, measurement, n_doublings)
+    _, source = jax.jvp(lambda *args: _riccati_map(p, *args), primals, tangents)
+    return p, _stein(_closed_loop(p, transition, output, measurement), source, n_doublings)
+
+
+def _closed_loop(p, transition, output, measurement):
+    """`F = Φ (I − K C)`, `K = P Cᵀ S⁻¹`."""
+    factor = jsl.cho_factor(_symmetric(output @ p @ output.T + measurement))
+    gain = jsl.cho_solve(factor, output @ p).T
+    return transition @ (jnp.eye(p.shape[0], dtype=p.dtype) - gain @ output)
+
+
+def steady_filter(
+    system: RoadStateSpace,
+    noise_variance: Float[Array, " n_y"],
+    n_doublings: int = DOUBLINGS,
+) -> SteadyFilter:
+    """The steady-state filter of `system` with the sensor noise variances `noise_variance`
+    (one per channel). `system` must be stationary (`band` with `n_lo > 0`): with a
+    random-walk road the filter's covariance grows without bound along the road's level."""
+    phi_t, m, q_t, r_eta = _decorrelated(system, noise_variance)
+    c = system.output
+    p = _dare(phi_t, c, q_t, r_eta, n_doublings)
+    factor = jnp.linalg.cholesky(_symmetric(c @ p @ c.T + r_eta))
+    gain = jsl.cho_solve((factor, True), c @ p).T
+    eye = jnp.eye(p.shape[0], dtype=p.dtype)
+    residual = eye - gain @ c
+    filtered = _symmetric(residual @ p @ residual.T + gain @ r_eta @ gain.T)
+    return SteadyFilter(
+        predicted=p,
+        filtered=filtered,
+        gain=gain,
+        innovation_factor=factor,
+        closed_loop=phi_t @ residual,
+        data_input=phi_t @ gain + m,
+        transition=phi_t,
+        output=c,
+    )
+
+
+def _innovations(kf: SteadyFilter, measured):
+    """Innovations `ν_k = y_k − C ŝ_k` and predicted states `ŝ_k`, from `ŝ_0 = 0`."""
+
+    def step(state, y):
+        return kf.closed_loop @ state + kf.data_input @ y, (y - kf.output @ state, state)
+
+    zero = jnp.zeros(kf.closed_loop.shape[0], measured.dtype)
+    _, (innovations, predicted) = jax.lax.scan(step, zero, measured)
+    return innovations, predicted
+
+
+def steady_log_likelihood(
+    kf: SteadyFilter, measured: Float[Array, "n_times n_y"], skip: int | Array = 0
+) -> tuple[Float[Array, ""], Float[Array, "n_times n_y"]]:
+    """The log-likelihood of `measured[skip:]` given `measured[:skip]` under the stationary
+    prior, and the standardised innovations `L⁻¹ ν_k` of every sample (white, unit variance
+    when the model is right)."""
+    innovations, _ = _innovations(kf, measured)
+    factor = kf.innovation_factor
+    standardised = jsl.solve_triangular(factor, innovations.T, lower=True).T
+    n_t, n_y = measured.shape
+    used = (jnp.arange(n_t) >= skip).astype(measured.dtype)
+    per_sample = -0.5 * jnp.sum(standardised**2, axis=1)
+    constant = -jnp.sum(jnp.log(jnp.diagonal(factor))) - 0.5 * n_y * math.log(2.0 * math.pi)
+    return jnp.sum(used * (per_sample + constant)), standardised
+
+
+def _stein(transfer, source, n_doublings):
+    """`X = Σ_i Aⁱ W Aⁱᵀ`, the solution of `X = A X Aᵀ + W`, by doubling."""
+
+    def double(carry, _):
+        x, a = carry
+        return (_symmetric(x + a @ x @ a.T), a @ a), None
+
+    (x, _), _ = jax.lax.scan(double, (_symmetric(source), transfer), None, length=n_doublings)
+    return x
+
+
+class SteadySmoothed(NamedTuple):
+    states: Array  # (n_times, n_s) smoothed means
+    covariance: Array  # (n_s, n_s) the steady smoothed covariance
+    predicted: Array  # (n_times, n_s) one-step predicted means ŝ_{k|k−1}
+    innovations: Array  # (n_times, n_y) raw innovations ν_k
+
+
+def steady_smoother(
+    kf: SteadyFilter, measured: Float[Array, "n_times n_y"], n_doublings: int = DOUBLINGS
+) -> SteadySmoothed:
+    """Rauch–Tung–Striebel with the steady gain `J = P_f Φ̃ᵀ P⁻¹`, backwards as one scan; the
+    smoothed covariance is the steady one, `X = P_f + J (X − P) Jᵀ` (exact away from the
+    record's ends, where less data are on one side)."""
+    innovations, predicted = _innovations(kf, measured)
+    filtered = predicted + innovations @ kf.gain.T
+    # J = P_f Φ̃ᵀ P⁻¹ through the symmetric P.
+    smoother_gain = jnp.linalg.solve(kf.predicted, kf.transition @ kf.filtered).T
+
+    def step(next_smoothed, inputs):
+        filtered_k, predicted_next = inputs
+        smoothed = filtered_k + smoother_gain @ (next_smoothed - predicted_next)
+        return smoothed, smoothed
+
+    _, states = jax.lax.scan(step, filtered[-1], (filtered[:-1], predicted[1:]), reverse=True)
+    states = jnp.concatenate([states, filtered[-1:]], axis=0)
+    source = kf.filtered - smoother_gain @ kf.predicted @ smoother_gain.T
+    covariance = _stein(smoother_gain, source, n_doublings)
+    return SteadySmoothed(states, covariance, predicted, innovations)
+
+
+def warmup_samples(kf: SteadyFilter, n_times: int, tolerance: float = 1e-2) -> int:
+    """How many samples the filter's start-up needs: the first `k` with
+    `‖S^{-1/2} C F^k P^{1/2}‖₂ ≤ tolerance` (the effect of a start that is one standard
+    deviation off, on the standardised innovations), at most `n_times`. Host-side numpy."""
+    f = np.asarray(kf.closed_loop)
+    factor = np.asarray(kf.innovation_factor)
+    p = np.asarray(kf.predicted)
+    vals, vecs = np.linalg.eigh(0.5 * (p + p.T))
+    root = vecs * np.sqrt(np.clip(vals, 0.0, None))
+    influence = np.linalg.solve(factor, np.asarray(kf.output))
+    block = influence @ root
+    for k in range(n_times):
+        if np.linalg.norm(block, 2) <= tolerance:
+            return k
+        influence = influence @ f
+        block = influence @ root
+    return n_times
+
+
+def road_std(covariance, wheel_road):
+    """Per wheel, the standard deviation of the road height from a state covariance."""
+    return _safe_sqrt(jnp.einsum("ri,ij,rj->r", wheel_road, covariance, wheel_road))

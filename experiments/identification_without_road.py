@@ -1,0 +1,316 @@
+"""Identification without a measured road: does `bgjax.fit` recover the suspension, the road
+class and the road itself from ride data alone?
+
+Synthetic 7-DOF runs from a generator written here with numpy and scipy only
+(`experiments/_reference.py`: Newton–Euler matrices, an ISO 8608 road as a sum of cosines
+between 0.011 and 2.83 cycles/m, `scipy.signal.lsim`), never `bgjax.simulate`: class C at
+15 m/s, 30 s at 200 Hz, the car meeting the road at rest (state zero, the road starting
+1–2 cm up), 5 % white noise (of each channel's standard deviation) on the heave, roll and
+pitch accelerations, the four suspension deflections and the four wheel accelerations. Each
+run is fitted twice from the same start (the per-corner `k_s`, `b_s` 20–40 % off):
+
+- without the road (`road_input: "none"`): maximum likelihood with the road a latent ISO 8608
+  process; the roughness `G_d(n0)` and the eleven noise variances are estimated too;
+- with the road given (the measured-road fit, the default options), side by side.
+
+Reported: per parameter the largest and median relative error and the coverage of the 95 %
+intervals; the road class found in each run; the smoothed road's error against the true road
+under each wheel, as RMS in the band 0.05–2 cycles/m (next to the true road's RMS in that
+band); and the time per fit of each route. Targets: road-free `k_s`, `b_s` within 1 %,
+coverage ≥ 85 %, the road class right in every run.
+
+Speed: the median time of a whole road-free fit against the measured-road fit of the same
+run (compiled programs reused from the second run on); target ≤ 5×.
+
+`--quick` proves the script runs: 2 runs of 8 s at 100 Hz (coverage then means nothing;
+`tests/test_road_free_fit.py` checks a small study).
+
+    python -m experiments.identification_without_road [--quick] [--out DIR] [--force]
+"""
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from experiments._common import (
+    default_out_dir,
+    figure_png,
+    quick_compilation,
+    refuse_existing,
+    run_cli,
+    write_outputs,
+)
+from experiments._reference import full_car_state_space, iso8608_tracks
+
+NAME = "identification_without_road"
+TRUTH = dict(
+    m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=[40.0, 41.0, 36.0, 35.0],
+    k_s=[30000.0, 28000.0, 25000.0, 26000.0], b_s=[2200.0, 2000.0, 1900.0, 2100.0],
+    k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
+)  # fmt: skip
+CORNERS = ("FL", "FR", "RL", "RR")
+CHANNELS = (
+    ("heave_acceleration", "roll_acceleration", "pitch_acceleration")
+    + tuple(f"suspension_deflection_{c}" for c in CORNERS)
+    + tuple(f"unsprung_acceleration_{c}" for c in CORNERS)
+)
+UNITS = ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4 + ("m/s^2",) * 4
+LABELS = tuple(f"k_s_{c}" for c in CORNERS) + tuple(f"b_s_{c}" for c in CORNERS)
+WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
+SPEED, ROAD_CLASS, NOISE = 15.0, "C", 0.05
+BAND = (0.05, 2.0)  # cycles/m, for the road's error
+
+
+def make_run(seed: int, *, duration: float, rate: float):
+    """One synthetic run: `(ts, road (n, 4), measured (n, 11))`.
+
+    The wheel accelerations are the wheel rows of `ẋ = A x + B_z z0 + B_v ż0` with `ż0` the
+    slope of the road's linear interpolant over the interval that starts at each sample."""
+    import scipy.signal
+
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate
+    ts = np.arange(int(round(duration * rate)) + 1) * dt
+    profile = iso8608_tracks(rng, ROAD_CLASS)
+    wheelbase = TRUTH["a"] + TRUTH["b"]
+    s = 20.0 + SPEED * ts
+    road = np.stack([profile(s, 0), profile(s, 1), profile(s - wheelbase, 0),
+                     profile(s - wheelbase, 1)], axis=1)  # fmt: skip
+    road = road - road[0].mean() + rng.uniform(0.01, 0.02)  # the car meets it at rest
+    a, b_z, b_v, c = full_car_state_space(TRUTH)
+    # lsim of x̃ = x − B_v z0, driven by z0 alone (linear interpolation exact); its output
+    # x = x̃ + B_v z0.
+    system = scipy.signal.StateSpace(a, b_z + a @ b_v, np.eye(14), b_v)
+    _, x, _ = scipy.signal.lsim(system, road, ts, X0=-b_v @ road[0])
+    slope = np.diff(road, axis=0) / dt
+    slope = np.concatenate([slope, slope[-1:]], axis=0)
+    xdot = x @ a.T + road @ b_z.T + slope @ b_v.T
+    clean = np.concatenate([x @ c.T, xdot[:, 10:14]], axis=1)
+    measured = clean + NOISE * clean.std(axis=0) * rng.normal(size=clean.shape)
+    return ts, road, measured
+
+
+def road_free_run(ts, measured, name):
+    import jax.numpy as jnp
+
+    import bgjax
+
+    return bgjax.RideRun(None, jnp.asarray(measured), CHANNELS, UNITS, name=name,
+                         time=jnp.asarray(ts), speed=SPEED)  # fmt: skip
+
+
+def measured_road_run(ts, road, measured, name):
+    import jax.numpy as jnp
+
+    import bgjax
+
+    slope = np.diff(road, axis=0) / np.diff(ts)[:, None]
+    inputs = bgjax.WheelInputs(
+        ts=jnp.asarray(ts), elevation=jnp.asarray(road),
+        elevation_rate=jnp.asarray(np.concatenate([slope, slope[-1:]], axis=0)),
+        jump_ts=jnp.zeros(0), wheel_names=WHEELS,
+    )  # fmt: skip
+    return bgjax.RideRun(inputs, jnp.asarray(measured), CHANNELS, UNITS, name=name)
+
+
+def truth_vector() -> np.ndarray:
+    return np.concatenate([TRUTH["k_s"], TRUTH["b_s"]])
+
+
+def start_car(seed: int):
+    """The truth with `k_s`, `b_s` times `1 ± U(0.2, 0.4)`, a random sign each."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    import bgjax
+
+    rng = np.random.default_rng(10_000 + seed)
+    truth = truth_vector()
+    p0 = truth * (1 + rng.choice([-1.0, 1.0], truth.size) * rng.uniform(0.2, 0.4, truth.size))
+    return eqx.tree_at(lambda c: (c.k_s, c.b_s), bgjax.FullCar(**TRUTH),
+                       (jnp.asarray(p0[:4]), jnp.asarray(p0[4:])))  # fmt: skip
+
+
+def band_rms(x: np.ndarray, spacing: float, band=BAND) -> np.ndarray:
+    """RMS of each column of `x` (samples `spacing` m apart) in the band, by FFT."""
+    x = x - x.mean(axis=0)
+    spectrum = np.fft.rfft(x, axis=0)
+    n = np.fft.rfftfreq(x.shape[0], spacing)
+    keep = (n >= band[0]) & (n <= band[1])
+    filtered = np.fft.irfft(np.where(keep[:, None], spectrum, 0.0), n=x.shape[0], axis=0)
+    return np.sqrt(np.mean(filtered**2, axis=0))
+
+
+def study(seeds, *, duration: float, rate: float, with_road: bool = True, progress=None):
+    """Fit every seed both ways; per route arrays of estimates, stds and timings, plus the
+    road-free fits' road classes and road errors."""
+    import bgjax
+
+    out = {"free": [], "given": []}
+    # Times from the second run on: the first compiles the programs the others reuse.
+    for seed in seeds:
+        ts, road, measured = make_run(seed, duration=duration, rate=rate)
+        start = start_car(seed)
+        t = time.perf_counter()
+        res = bgjax.fit(start, road_free_run(ts, measured, f"run{seed}"), free=["k_s", "b_s"])
+        seconds = time.perf_counter() - t
+        est = res.road_estimates[0]
+        out.setdefault("first_estimate", est)
+        spacing = SPEED / rate
+        error = band_rms(est.road - road, spacing)
+        out["free"].append({
+            "estimate": res.estimate, "std": res.std, "converged": res.converged,
+            "seconds": seconds, "road_class": est.road_class,
+            "roughness": est.roughness, "roughness_interval": (est.roughness_lower,
+                                                               est.roughness_upper),
+            "road_error_rms": error, "road_rms": band_rms(road, spacing),
+            "road_std": est.road_std[0], "steps": res.n_steps,
+        })  # fmt: skip
+        if with_road:
+            t = time.perf_counter()
+            given = bgjax.fit(start, measured_road_run(ts, road, measured, f"run{seed}"),
+                              free=["k_s", "b_s"])  # fmt: skip
+            out["given"].append({"estimate": given.estimate, "std": given.std,
+                                 "converged": given.converged,
+                                 "seconds": time.perf_counter() - t})  # fmt: skip
+        if progress is not None:
+            progress(seed, out)
+    return out
+
+
+def summarise(rows: list) -> dict:
+    truth = truth_vector()
+    z95 = 1.959963984540054
+    est = np.array([r["estimate"] for r in rows])
+    std = np.array([r["std"] for r in rows])
+    err = np.abs(est / truth - 1)
+    cover = np.abs(est - truth) <= z95 * std
+    seconds = [r["seconds"] for r in rows]
+    return {
+        "runs": len(rows),
+        "converged": int(sum(bool(r["converged"]) for r in rows)),
+        "per_parameter": {
+            label: {
+                "max_error": float(err[:, j].max()),
+                "median_error": float(np.median(err[:, j])),
+                "coverage": float(cover[:, j].mean()),
+            }
+            for j, label in enumerate(LABELS)
+        },  # fmt: skip
+        "max_error": float(err.max()),
+        "median_error": float(np.median(err)),
+        "coverage": float(cover.mean()),
+        "median_seconds": float(np.median(seconds[1:] if len(seconds) > 1 else seconds)),
+    }
+
+
+def _plot(rows: list, ts, road, est):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    window = (ts >= 10.0) & (ts <= 13.0)
+    ax = axes[0]
+    ax.fill_between(ts[window], (est.road - 1.96 * est.road_std)[window, 0],
+                    (est.road + 1.96 * est.road_std)[window, 0], color="C0", alpha=0.2,
+                    label="95 % band")  # fmt: skip
+    ax.plot(ts[window], est.road[window, 0], "C0", label="smoothed (no road measured)")
+    ax.plot(ts[window], (road - road.mean(axis=0))[window, 0], "k--", lw=1, label="true road")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("road under the front-left wheel [m]")
+    ax.legend(fontsize=8)
+    truth = truth_vector()
+    z = (np.array([r["estimate"] for r in rows]) - truth) / np.array([r["std"] for r in rows])
+    ax = axes[1]
+    for j in range(z.shape[1]):
+        ax.plot(np.full(z.shape[0], j), z[:, j], ".", color="C0" if j < 4 else "C1")
+    ax.axhspan(-1.96, 1.96, color="0.9", zorder=0)
+    ax.set_xticks(range(len(LABELS)), LABELS, rotation=45, fontsize=8)
+    ax.set_ylabel("(estimate − truth) / std")
+    ax.set_title("road-free fits: z-scores; the band is the 95 % interval", fontsize=9)
+    fig.tight_layout()
+    return figure_png(fig)
+
+
+def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
+         force: bool = False) -> dict:  # fmt: skip
+    """Run the study and write `identification_without_road.json`, `.md` and `.png`."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+    out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
+    names = [out / f"{NAME}.json", out / f"{NAME}.md", out / f"{NAME}.png"]
+    refuse_existing(names, force)
+    n_runs, duration, rate = (2, 8.0, 100.0) if quick else (30, 30.0, 200.0)
+    t = time.perf_counter()
+    with quick_compilation(quick):
+        fits = study(range(n_runs), duration=duration, rate=rate)
+    seconds = time.perf_counter() - t
+    free, given = summarise(fits["free"]), summarise(fits["given"])
+    classes = [r["road_class"] for r in fits["free"]]
+    road_error = np.array([r["road_error_rms"] for r in fits["free"]])
+    road_rms = np.array([r["road_rms"] for r in fits["free"]])
+    fit_ratio = free["median_seconds"] / given["median_seconds"]
+    targets = {
+        "k_s, b_s within 1 % (road-free)": free["max_error"] <= 0.01,
+        "coverage >= 85 % (road-free)": free["coverage"] >= 0.85,
+        "road class right in every run": all(c == ROAD_CLASS for c in classes),
+        "road-free fit <= 5x the measured-road fit": fit_ratio <= 5.0,
+    }
+    results = {
+        "quick": quick, "runs": n_runs, "duration_s": duration, "rate_hz": rate,
+        "speed_m_s": SPEED, "road_class": ROAD_CLASS, "noise": NOISE, "seconds": seconds,
+        "road_free": free, "road_given": given, "road_classes": classes,
+        "road_error_rms_m": {"median": float(np.median(road_error)),
+                             "max": float(road_error.max()),
+                             "true_road_rms_median": float(np.median(road_rms)),
+                             "band_cycles_per_m": list(BAND)},
+        "fit_time_ratio": fit_ratio, "targets": targets,
+    }  # fmt: skip
+    lines = [
+        f"# Identification without a measured road ({'quick' if quick else 'full'}: {n_runs} "
+        f"runs of {duration:g} s at {rate:g} Hz, {seconds:.0f} s)",
+        "",
+        "| parameter | max error (road-free) | median | coverage | max error (road given) "
+        "| coverage |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for label in LABELS:
+        p, q = free["per_parameter"][label], given["per_parameter"][label]
+        lines.append(
+            f"| {label} | {100 * p['max_error']:.2f} % | {100 * p['median_error']:.2f} % | "
+            f"{100 * p['coverage']:.0f} % | {100 * q['max_error']:.2f} % | "
+            f"{100 * q['coverage']:.0f} % |"
+        )
+    lines += [
+        f"| all | {100 * free['max_error']:.2f} % | {100 * free['median_error']:.2f} % | "
+        f"{100 * free['coverage']:.1f} % | {100 * given['max_error']:.2f} % | "
+        f"{100 * given['coverage']:.1f} % |",
+        "",
+        f"- road classes found: {''.join(classes)} (truth {ROAD_CLASS})",
+        f"- smoothed road error, RMS in {BAND[0]}–{BAND[1]} cycles/m: median "
+        f"{1e3 * np.median(road_error):.2f} mm, max {1e3 * road_error.max():.2f} mm (true "
+        f"road's RMS in the band: median {1e3 * np.median(road_rms):.2f} mm)",
+        f"- time per fit: road-free {free['median_seconds']:.2f} s, road given "
+        f"{given['median_seconds']:.2f} s (median): {fit_ratio:.2f}×",
+        "",
+    ]
+    lines += [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in targets.items()] + [""]
+    table = "\n".join(lines)
+    ts, road, _ = make_run(0, duration=duration, rate=rate)
+    png = _plot(fits["free"], ts, road - road.mean(axis=0), fits["first_estimate"])
+    write_outputs(names, [json.dumps(results, indent=2, default=float), table, png], force=force)
+    print(table)
+    results["files"] = [str(n) for n in names]
+    return results
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main, NAME, __doc__))

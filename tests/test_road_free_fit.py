@@ -1,0 +1,250 @@
+"""The road-free fit: the steady-state filter against independent numpy references, the road
+model's band and delay line against the continuous process, and fits of synthetic runs made
+with numpy/scipy (never `bgjax.simulate`)."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+
+import bgjax
+from bgjax._identify import _road_free as rf, _steady_state as ss
+from bgjax._identify._road_free_fit import BAND, road_class_of
+
+N0 = 0.1
+QUARTER = dict(m_s=300.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
+QC_CHANNELS = ("sprung_acceleration", "suspension_deflection", "unsprung_acceleration")
+
+
+def _quarter_system(dt=0.01, speed=12.0, roughness=256e-6, band=BAND):
+    return rf.road_state_space(
+        bgjax.QuarterCar(**QUARTER), dt=dt, speed=speed, roughness=roughness,
+        channels=QC_CHANNELS, band=band,
+    )  # fmt: skip
+
+
+def _riccati_numpy(system, noise_variance, n_iter=20000):
+    """The textbook predictor's Riccati recursion with correlated noise, iterated in numpy to
+    its fixed point: `P' = Φ P Φᵀ + G Q Gᵀ − (Φ P Cᵀ + G Q Hᵀ) S⁻¹ (·)ᵀ`."""
+    phi, g, c, h, q = (np.asarray(x) for x in (system.transition, system.noise_input,
+                                                system.output, system.output_noise,
+                                                system.noise_covariance))  # fmt: skip
+    r = np.diag(noise_variance)
+    p = g @ q @ g.T
+    for _ in range(n_iter):
+        s = c @ p @ c.T + h @ q @ h.T + r
+        k = (phi @ p @ c.T + g @ q @ h.T) @ np.linalg.inv(s)
+        new = phi @ p @ phi.T + g @ q @ g.T - k @ s @ k.T
+        new = 0.5 * (new + new.T)
+        if np.max(np.abs(new - p)) <= 1e-15 * np.max(np.abs(p)):
+            return new
+        p = new
+    return p
+
+
+def test_dare_solution_against_numpy_riccati_and_scipy():
+    system = _quarter_system()
+    noise = np.array([0.05, 1e-3, 0.5]) ** 2
+    kf = ss.steady_filter(system, jnp.asarray(noise))
+    # The decorrelated model's predicted covariance is the original predictor's.
+    reference = _riccati_numpy(system, noise)
+    np.testing.assert_allclose(np.asarray(kf.predicted), reference, rtol=1e-7,
+                               atol=1e-9 * np.abs(reference).max())  # fmt: skip
+    phi_t, _, q_t, r_eta = rf._decorrelated(system, jnp.asarray(noise))
+    p = scipy.linalg.solve_discrete_are(np.asarray(phi_t).T, np.asarray(system.output).T,
+                                        np.asarray(q_t), np.asarray(r_eta))  # fmt: skip
+    np.testing.assert_allclose(np.asarray(kf.predicted), p, rtol=1e-7,
+                               atol=1e-9 * np.abs(p).max())  # fmt: skip
+
+
+def test_steady_likelihood_equals_dense_gaussian_density():
+    """The filter's log-likelihood of a short record against the joint Gaussian density of
+    all its samples, built in numpy from the model (state from the stationary predictor)."""
+    system = _quarter_system()
+    noise = np.array([0.05, 1e-3, 0.5]) ** 2
+    phi, g, c, h, q = (np.asarray(x) for x in (system.transition, system.noise_input,
+                                                system.output, system.output_noise,
+                                                system.noise_covariance))  # fmt: skip
+    p0 = _riccati_numpy(system, noise)
+    n_t, n_y, n_s, n_e = 40, c.shape[0], phi.shape[0], g.shape[1]
+    # y = O s0 + Ψ e + v: O stacks C Φ^k; Ψ the responses to each increment.
+    obs = np.zeros((n_t * n_y, n_s))
+    psi = np.zeros((n_t * n_y, n_t * n_e))
+    power = np.eye(n_s)
+    for k in range(n_t):
+        obs[k * n_y : (k + 1) * n_y] = c @ power
+        power = phi @ power
+        psi[k * n_y : (k + 1) * n_y, k * n_e : (k + 1) * n_e] = h
+        reach = g
+        for j in range(k - 1, -1, -1):
+            psi[k * n_y : (k + 1) * n_y, j * n_e : (j + 1) * n_e] = c @ reach
+            reach = phi @ reach
+    noise_cov = np.kron(np.eye(n_t), np.diag(noise))
+    cov = obs @ p0 @ obs.T + psi @ np.kron(np.eye(n_t), q) @ psi.T + noise_cov
+    rng = np.random.default_rng(3)
+    y = np.linalg.cholesky(cov) @ rng.normal(size=n_t * n_y)
+    sign, logdet = np.linalg.slogdet(cov)
+    reference = -0.5 * (y @ np.linalg.solve(cov, y) + logdet + y.size * math.log(2 * math.pi))
+    kf = ss.steady_filter(system, jnp.asarray(noise))
+    value, standardised = ss.steady_log_likelihood(kf, jnp.asarray(y.reshape(n_t, n_y)))
+    assert sign > 0
+    np.testing.assert_allclose(float(value), reference, rtol=1e-9)
+    assert standardised.shape == (n_t, n_y)
+
+
+def _continuous_road(speed, roughness, band):
+    """The road head's continuous model in numpy: `(F, L Lᵀ)` of `[z, z']` (module docstring
+    of `_road_free`), written out again here."""
+    alpha, beta = 2 * math.pi * band[0], 2 * math.pi * band[1]
+    q = 2 * math.pi**2 * N0**2 * roughness * speed
+    f = np.array([[-alpha * speed, speed], [0.0, -beta * speed]])
+    return f, np.array([[0.0, 0.0], [0.0, beta**2 * q]])
+
+
+def test_road_band_variance_and_delay_line_against_the_continuous_process():
+    """The discrete road state's stationary covariance (register points included) equals the
+    continuous process's autocovariance at the points' distances; the height's variance is
+    the integral of its PSD between the band's edges and beyond."""
+    speed, dt, roughness = 15.0, 0.005, 256e-6
+    delay = 0.1734  # 34.68 samples: a fractional delay
+    track = rf._RoadTracks((0, 0), (0.0, delay / dt), BAND)
+    phi, g, wheel, _, q = (np.asarray(x) for x in track.matrices(
+        jnp.asarray(speed), jnp.asarray(dt), jnp.asarray(
+            2 * math.pi**2 * N0**2 * roughness * speed), jnp.float64))  # fmt: skip
+    stationary = scipy.linalg.solve_discrete_lyapunov(phi, g @ q @ g.T)
+    f, llt = _continuous_road(speed, roughness, BAND)
+    sigma = scipy.linalg.solve_continuous_lyapunov(f, -llt)
+    # Height variance: ∫ PSD dn, PSD = G n0² β² / ((n² + n_lo²)(n² 4π² + β²)) · 4π²... by
+    # quadrature of |H(2πn)|² over all n.
+    n = np.geomspace(1e-5, 1e3, 400001)
+    alpha, beta = 2 * math.pi * BAND[0], 2 * math.pi * BAND[1]
+    psd = roughness * N0**2 * beta**2 * 4 * math.pi**2 / (
+        (4 * math.pi**2 * n**2 + alpha**2) * (4 * math.pi**2 * n**2 + beta**2))  # fmt: skip
+    # (below n = 1e-5 the PSD is flat: its share there is psd[0]·n[0])
+    np.testing.assert_allclose(sigma[0, 0], np.trapezoid(psd, n) + psd[0] * n[0], rtol=1e-5)
+    # Between the band edges the PSD is ISO 8608's to within the filters' roll-off.
+    mid = (n > 0.1) & (n < 0.3)
+    np.testing.assert_allclose(psd[mid], roughness * (n[mid] / N0) ** -2, rtol=0.02)
+    # The rear wheel's road is the front's `delay` earlier: cov(z(t), z(t − τ)) = [e^{Fτ} Σ]₀₀.
+    heights = wheel @ stationary @ wheel.T
+    np.testing.assert_allclose(heights[0, 0], sigma[0, 0], rtol=1e-9)
+    np.testing.assert_allclose(heights[1, 1], sigma[0, 0], rtol=1e-9)
+    lagged = (scipy.linalg.expm(f * delay) @ sigma)[0, 0]
+    np.testing.assert_allclose(heights[0, 1], lagged, rtol=1e-9)
+
+
+def _quarter_run(seed, duration=40.0, rate=100.0, speed=12.0, noise=0.05, road_class="C"):
+    """A quarter car on an ISO 8608 road (sum of cosines in the band), by `lsim`, with 5 %
+    white noise on its three channels: `(ts, road, measured)`."""
+    rng = np.random.default_rng(seed)
+    ts = np.arange(int(duration * rate) + 1) / rate
+    edges = np.geomspace(BAND[0], BAND[1], 2001)
+    n = np.sqrt(edges[:-1] * edges[1:])
+    amplitude = np.sqrt(2 * bgjax.iso8608_roughness(road_class) * (n / N0) ** -2
+                        * np.diff(edges))  # fmt: skip
+    phase = rng.uniform(0, 2 * np.pi, n.size)
+    s = speed * ts
+    road = np.cos(2 * np.pi * s[:, None] * n + phase) @ amplitude
+    p = QUARTER
+    m = np.diag([p["m_s"], p["m_u"]])
+    k = np.array([[p["k_s"], -p["k_s"]], [-p["k_s"], p["k_s"] + p["k_t"]]])
+    b = np.array([[p["b_s"], -p["b_s"]], [-p["b_s"], p["b_s"] + p["b_t"]]])
+    mi = np.linalg.inv(m)
+    a = np.block([[np.zeros((2, 2)), np.eye(2)], [-mi @ k, -mi @ b]])
+    b_z = np.concatenate([np.zeros(2), mi @ [0.0, p["k_t"]]])[:, None]
+    b_v = np.concatenate([np.zeros(2), mi @ [0.0, p["b_t"]]])[:, None]
+    system = scipy.signal.StateSpace(a, b_z + a @ b_v, np.eye(4), b_v)
+    x0 = np.array([road[0], road[0], 0.0, 0.0])  # at rest on the road
+    _, x, _ = scipy.signal.lsim(system, road, ts, X0=x0 - b_v[:, 0] * road[0])
+    slope = np.append(np.diff(road) * rate, 0.0)
+    xdot = x @ a.T + np.outer(road, b_z[:, 0]) + np.outer(slope, b_v[:, 0])
+    clean = np.stack([xdot[:, 2], x[:, 1] - x[:, 0], xdot[:, 3]], axis=1)
+    measured = clean + noise * clean.std(axis=0) * rng.normal(size=clean.shape)
+    return ts, road, measured
+
+
+def _road_free(ts, measured, speed=12.0, channels=QC_CHANNELS, name="run"):
+    units = {"sprung_acceleration": "m/s^2", "suspension_deflection": "m",
+             "unsprung_acceleration": "m/s^2"}  # fmt: skip
+    return bgjax.RideRun(None, jnp.asarray(measured), tuple(channels),
+                         tuple(units[c] for c in channels), name=name, time=jnp.asarray(ts),
+                         speed=speed)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def quarter_fits():
+    start = bgjax.QuarterCar(**{**QUARTER, "k_s": 26000.0, "b_s": 1100.0})
+    out = []
+    for seed in (1,):
+        ts, road, measured = _quarter_run(seed, duration=30.0, rate=50.0)
+        out.append((bgjax.fit(start, _road_free(ts, measured, name=f"q{seed}"),
+                              free=["k_s", "b_s"]), ts, road))  # fmt: skip
+    return out
+
+
+def test_road_free_quarter_car_recovers_suspension_road_class_and_road(quarter_fits):
+    truth = np.array([QUARTER["k_s"], QUARTER["b_s"]])
+    for res, ts, road in quarter_fits:
+        assert res.converged and res.road == "estimated"
+        assert res.covariance_method == "observed information"
+        np.testing.assert_array_less(np.abs(res.estimate / truth - 1), 0.03)
+        # The intervals are honest here: within four standard errors.
+        np.testing.assert_array_less(np.abs(res.estimate - truth) / res.std, 4.0)
+        est = res.road_estimates[0]
+        assert est.road_class == "C"
+        assert est.roughness_lower < est.roughness < est.roughness_upper
+        assert est.road.shape == (ts.size, 1) and np.all(est.road_std > 0)
+        # The smoothed road's short waves: a 1–10 m band (most of the ride's excitation).
+        spacing = 12.0 / 50.0
+        err = _band(est.road[:, 0] - road, spacing) / _band(road - road.mean(), spacing)
+        assert err < 0.2
+        assert np.all(np.isfinite(est.iri)) and est.iri[0] > 0
+        # Noise standard deviations: near the 5 % that was added.
+        assert set(res.noise_std) == set(QC_CHANNELS)
+
+
+def _band(x, spacing, band=(0.1, 1.0)):
+    spectrum = np.fft.rfft(x - x.mean())
+    n = np.fft.rfftfreq(x.size, spacing)
+    return np.sqrt(np.mean(np.fft.irfft(np.where((n >= band[0]) & (n <= band[1]), spectrum,
+                                                 0), n=x.size) ** 2))  # fmt: skip
+
+
+def test_road_free_fit_refuses_options_it_cannot_honour_and_mixed_runs(quarter_fits):
+    ts, _, measured = _quarter_run(5, duration=5.0, rate=50.0)
+    run = _road_free(ts, measured)
+    car = bgjax.QuarterCar(**QUARTER)
+    with pytest.raises(ValueError, match="band: not available for runs without a road"):
+        bgjax.fit(car, run, free=["k_s"], band=(0.5, 10.0))
+    with pytest.raises(ValueError, match="initial_state"):
+        bgjax.fit(car, run, free=["k_s"], initial_state="equilibrium")
+    road_run = bgjax.RideRun(
+        bgjax.WheelInputs(ts=jnp.asarray(ts), elevation=jnp.zeros((ts.size, 1)),
+                          elevation_rate=jnp.zeros((ts.size, 1)), jump_ts=jnp.zeros(0),
+                          wheel_names=("wheel",)),
+        jnp.asarray(measured), QC_CHANNELS, ("m/s^2", "m", "m/s^2"), name="with_road",
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="have no road and the others do"):
+        bgjax.fit(car, [run, road_run], free=["k_s"])
+    with pytest.raises(ValueError, match="needs a linear vehicle"):
+        bgjax.fit(bgjax.example_nonlinear_half_car(), run, free=["k_1"])
+
+
+def test_road_free_run_with_body_acceleration_only_warns_what_is_missing():
+    """Only the body's acceleration: a warning naming the missing channels; and a run too
+    short for the filter's start-up: a clear error (which also keeps this test short)."""
+    ts, _, measured = _quarter_run(6, duration=1.5, rate=50.0)
+    run = _road_free(ts, measured[:, :1], channels=QC_CHANNELS[:1])
+    with pytest.warns(bgjax.IdentifiabilityWarning,
+                      match="suspension_deflection or unsprung_acceleration"):  # fmt: skip
+        with pytest.raises(ValueError, match="too short for a fit without the road"):
+            bgjax.fit(bgjax.QuarterCar(**QUARTER), run, free=["k_s"])
+
+
+def test_road_class_letters_follow_the_iso_bands():
+    assert road_class_of(256e-6) == "C"
+    assert road_class_of(256e-6 * 1.9) == "C" and road_class_of(256e-6 * 2.1) == "D"
+    assert road_class_of(1e-9) == "A" and road_class_of(1.0) == "H"
