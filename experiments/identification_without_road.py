@@ -22,8 +22,9 @@ coverage ≥ 85 %, the road class right in every run.
 Speed: the median time of a whole road-free fit against the measured-road fit of the same
 run (compiled programs reused from the second run on); target ≤ 5×.
 
-`--quick` proves the script runs: 2 runs of 8 s at 100 Hz (coverage then means nothing;
-`tests/test_road_free_fit.py` checks a small study).
+`--quick` checks the generator only (one run of 4 s at 50 Hz against `bgjax.simulate` on
+its road, reported as `generator_check`) and leaves the fits out, reported as SKIP: a
+road-free fit compiles for about a minute, and `tests/test_road_free_fit.py` checks the fit.
 
     python -m experiments.identification_without_road [--quick] [--out DIR] [--force]
 """
@@ -135,6 +136,26 @@ def start_car(seed: int):
                        (jnp.asarray(p0[:4]), jnp.asarray(p0[4:])))  # fmt: skip
 
 
+def generator_check(duration: float, rate: float) -> float:
+    """The generator's clean channels against `bgjax.simulate` on the same road from rest:
+    the largest difference relative to each channel's RMS (noise-free)."""
+    import jax.numpy as jnp
+
+    import bgjax
+
+    global NOISE
+    saved, NOISE = NOISE, 0.0
+    try:
+        ts, road, clean = make_run(0, duration=duration, rate=rate)
+    finally:
+        NOISE = saved
+    run = measured_road_run(ts, road, clean, "check")
+    out = bgjax.simulate(bgjax.FullCar(**TRUTH), run.road, outputs=CHANNELS,
+                         initial_state=jnp.zeros(14)).outputs  # fmt: skip
+    rms = np.sqrt(np.mean(clean**2, axis=0))
+    return float(np.max(np.abs(np.asarray(out) - clean) / rms))
+
+
 def band_rms(x: np.ndarray, spacing: float, band=BAND) -> np.ndarray:
     """RMS of each column of `x` (samples `spacing` m apart) in the band, by FFT."""
     x = x - x.mean(axis=0)
@@ -145,7 +166,8 @@ def band_rms(x: np.ndarray, spacing: float, band=BAND) -> np.ndarray:
     return np.sqrt(np.mean(filtered**2, axis=0))
 
 
-def study(seeds, *, duration: float, rate: float, with_road: bool = True, progress=None):
+def study(seeds, *, duration: float, rate: float, with_road: bool = True, progress=None,
+          free=("k_s", "b_s"), max_steps: int = 200):  # fmt: skip
     """Fit every seed both ways; per route arrays of estimates, stds and timings, plus the
     road-free fits' road classes and road errors."""
     import bgjax
@@ -156,7 +178,9 @@ def study(seeds, *, duration: float, rate: float, with_road: bool = True, progre
         ts, road, measured = make_run(seed, duration=duration, rate=rate)
         start = start_car(seed)
         t = time.perf_counter()
-        res = bgjax.fit(start, road_free_run(ts, measured, f"run{seed}"), free=["k_s", "b_s"])
+        res = bgjax.fit(
+            start, road_free_run(ts, measured, f"run{seed}"), free=list(free), max_steps=max_steps
+        )
         seconds = time.perf_counter() - t
         est = res.road_estimates[0]
         out.setdefault("first_estimate", est)
@@ -173,7 +197,7 @@ def study(seeds, *, duration: float, rate: float, with_road: bool = True, progre
         if with_road:
             t = time.perf_counter()
             given = bgjax.fit(start, measured_road_run(ts, road, measured, f"run{seed}"),
-                              free=["k_s", "b_s"])  # fmt: skip
+                              free=list(free), max_steps=max_steps)  # fmt: skip
             out["given"].append({"estimate": given.estimate, "std": given.std,
                                  "converged": given.converged,
                                  "seconds": time.perf_counter() - t})  # fmt: skip
@@ -183,9 +207,9 @@ def study(seeds, *, duration: float, rate: float, with_road: bool = True, progre
 
 
 def summarise(rows: list) -> dict:
-    truth = truth_vector()
     z95 = 1.959963984540054
     est = np.array([r["estimate"] for r in rows])
+    truth = truth_vector()[: est.shape[1]]
     std = np.array([r["std"] for r in rows])
     err = np.abs(est / truth - 1)
     cover = np.abs(est - truth) <= z95 * std
@@ -199,7 +223,7 @@ def summarise(rows: list) -> dict:
                 "median_error": float(np.median(err[:, j])),
                 "coverage": float(cover[:, j].mean()),
             }
-            for j, label in enumerate(LABELS)
+            for j, label in enumerate(LABELS[: est.shape[1]])
         },  # fmt: skip
         "max_error": float(err.max()),
         "median_error": float(np.median(err)),
@@ -225,13 +249,13 @@ def _plot(rows: list, ts, road, est):
     ax.set_xlabel("time [s]")
     ax.set_ylabel("road under the front-left wheel [m]")
     ax.legend(fontsize=8)
-    truth = truth_vector()
-    z = (np.array([r["estimate"] for r in rows]) - truth) / np.array([r["std"] for r in rows])
+    est = np.array([r["estimate"] for r in rows])
+    z = (est - truth_vector()[: est.shape[1]]) / np.array([r["std"] for r in rows])
     ax = axes[1]
     for j in range(z.shape[1]):
         ax.plot(np.full(z.shape[0], j), z[:, j], ".", color="C0" if j < 4 else "C1")
     ax.axhspan(-1.96, 1.96, color="0.9", zorder=0)
-    ax.set_xticks(range(len(LABELS)), LABELS, rotation=45, fontsize=8)
+    ax.set_xticks(range(z.shape[1]), LABELS[: z.shape[1]], rotation=45, fontsize=8)
     ax.set_ylabel("(estimate − truth) / std")
     ax.set_title("road-free fits: z-scores; the band is the 95 % interval", fontsize=9)
     fig.tight_layout()
@@ -248,10 +272,23 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
     names = [out / f"{NAME}.json", out / f"{NAME}.md", out / f"{NAME}.png"]
     refuse_existing(names, force)
-    n_runs, duration, rate = (2, 8.0, 100.0) if quick else (30, 30.0, 200.0)
+    if quick:
+        results = {"quick": True, "generator_check": generator_check(4.0, 50.0),
+                   "fits": {"status": "skipped"}}  # fmt: skip
+        table = (
+            "# Identification without a measured road (quick: generator check only)\n\n"
+            f"- generator against bgjax.simulate on its road, largest difference over each "
+            f"channel's RMS: {results['generator_check']:.2e}\n- fits: SKIP (quick)\n"
+        )
+        write_outputs(names[:2], [json.dumps(results, indent=2), table], force=force)
+        print(table)
+        results["files"] = [str(n) for n in names[:2]]
+        return results
+    n_runs, duration, rate = 30, 30.0, 200.0
+    options = {}
     t = time.perf_counter()
     with quick_compilation(quick):
-        fits = study(range(n_runs), duration=duration, rate=rate)
+        fits = study(range(n_runs), duration=duration, rate=rate, **options)
     seconds = time.perf_counter() - t
     free, given = summarise(fits["free"]), summarise(fits["given"])
     classes = [r["road_class"] for r in fits["free"]]
@@ -282,7 +319,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         "| coverage |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    for label in LABELS:
+    for label in free["per_parameter"]:
         p, q = free["per_parameter"][label], given["per_parameter"][label]
         lines.append(
             f"| {label} | {100 * p['max_error']:.2f} % | {100 * p['median_error']:.2f} % | "
