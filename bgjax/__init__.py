@@ -27,6 +27,7 @@ from ._identify import (
     ParameterSpace as ParameterSpace,
     RideDataError as RideDataError,
     RideRun as RideRun,
+    RoadEstimateResult as RoadEstimateResult,
     fit as fit,
     format_fit_table as format_fit_table,
     load_ride_data as load_ride_data,
