@@ -19,8 +19,8 @@ from ._parameters import (
     parameter_paths as parameter_paths,
     with_parameters as with_parameters,
 )
-from ._road_free_fit import RoadEstimateResult as RoadEstimateResult
 from ._report import format_table as format_table, write_fit_report as write_fit_report
+from ._road_free_fit import RoadEstimateResult as RoadEstimateResult
 
 #: The fit report's table as text: `format_fit_table(result, units, truth=None)`; the public
 #: name of `format_table`, which is the name the fit report's own module keeps.

@@ -40,6 +40,15 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
     lines += ["", f"intervals: {_INTERVALS.get(method, method)}"]
     for i, run in enumerate(result.run_names):
         lines += ["", f"run {run}:"]
+        if result.road == "estimated":
+            e = result.road_estimates[i]
+            lines.append(
+                f"  road (estimated, not measured): ISO 8608 class {e.road_class} "
+                f"(95 %: {e.road_class_range[0]}–{e.road_class_range[1]}), G_d(n0) "
+                f"{e.roughness:.3g} m³ ({e.roughness_lower:.3g}–{e.roughness_upper:.3g}), IRI "
+                + ", ".join(f"{w} {v:.2f}" for w, v in zip(e.iri_wheels, e.iri))
+                + " m/km"
+            )
         channels = result.channels[i]
         w = [result.weights.get(c, 1.0) for c in channels]
         weights = (
@@ -89,6 +98,8 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
 _INTERVALS = {
     "hac": "robust to coloured residuals (sandwich with a Newey–West long-run covariance)",
     "classical": "classical, s² (JᵀJ)⁻¹ (right only if the residuals are white)",
+    "observed information": "observed information (the log-likelihood's Hessian; the road "
+    "was not measured: estimated as a latent ISO 8608 process)",
 }
 
 
@@ -136,6 +147,8 @@ def _record(result, units, truth, extra):
         "history": result.history,
         "intervals": result.covariance_method,
         "band_hz": None if result.band is None else list(result.band),
+        "road": result.road,
+        **_road_record(result),
         "runs": [
             {
                 "name": name,
@@ -155,6 +168,42 @@ def _record(result, units, truth, extra):
         ],
         **extra,
     }
+
+
+def _road_record(result) -> dict:
+    """What a road-free fit estimated besides the vehicle: per run the road's roughness, class
+    and IRI; per channel the sensor noise."""
+    if result.road != "estimated":
+        return {}
+    return {
+        "road_estimates": [
+            {
+                "run": name,
+                "roughness_m3": e.roughness,
+                "roughness_lower95_m3": e.roughness_lower,
+                "roughness_upper95_m3": e.roughness_upper,
+                "road_class": e.road_class,
+                "road_class_range95": list(e.road_class_range),
+                "iri_m_per_km": {w: _finite_or_none(v) for w, v in zip(e.iri_wheels, e.iri)},
+                "speed_m_s": e.speed,
+                "file": f"road_{name}.csv",
+            }
+            for name, e in zip(result.run_names, result.road_estimates)
+        ],
+        "noise_std": result.noise_std,
+        "log_likelihood": result.log_likelihood,
+    }
+
+
+def _write_roads(folder: Path, result) -> None:
+    """The smoothed road under each wheel, with its standard deviation, one CSV per run in the
+    ride-data style (a `time` column, then `road_<wheel>` and `road_<wheel>_std` in m)."""
+    for name, e in zip(result.run_names, result.road_estimates):
+        columns = ["time"] + [c for w in e.wheel_names for c in (w, f"{w}_std")]
+        data = np.column_stack([e.ts] + [c for i in range(len(e.wheel_names))
+                                         for c in (e.road[:, i], e.road_std[:, i])])  # fmt: skip
+        np.savetxt(folder / f"road_{name}.csv", data, delimiter=",", header=",".join(columns),
+                   comments="", fmt="%.10g")  # fmt: skip
 
 
 def _plots(folder: Path, result, runs, simulated):
@@ -291,6 +340,8 @@ def write_fit_report(
         save_vehicle(tmp / "vehicle.json", result.model,
                      description="fitted by bgjax.fit")  # fmt: skip
         _plots(tmp, result, runs, simulated)
+        if result.road == "estimated":
+            _write_roads(tmp, result)
         if out.exists():
             # A fresh name: a fixed one left behind by a crash would block every later force.
             aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))

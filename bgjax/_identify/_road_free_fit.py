@@ -483,6 +483,7 @@ def fit_without_road(
         converged=converged,
         reason=reason,
         covariance_method="observed information",
+        classical_std=std,
         initial_states=tuple(x0s),
         initial_state_method=("stationary prior (filter start-up left out)",) * len(runs),
         warmup=tuple(s * dt for s, dt in zip(skips, dts)),
