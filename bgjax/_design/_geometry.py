@@ -379,28 +379,20 @@ def _double_wishbone_margins_at(s: DoubleWishboneSuspension, height, angles, tol
 
 
 @eqx.filter_jit
-def _run(problem: _GeometryProblem, solver, max_steps: int):
-    """The whole design in one compiled program: the start's curves and margins, the solve,
-    the design's curves and margins."""
+def _evaluate(problem: _GeometryProblem, theta):
+    """The curves, the margins (name → per height) and the loss `½‖r‖²` at `θ`: one compiled
+    program for the start and the design alike."""
+    s = problem.suspension(theta)
+    curves = problem.curves(s)
+    named, _ = problem.margins(s)
+    return curves, named, 0.5 * jnp.sum(problem.assemble(curves, named) ** 2)
+
+
+@eqx.filter_jit
+def _solve(problem: _GeometryProblem, solver, max_steps: int):
     zero = jnp.zeros(len(problem.labels))
-    start = problem.suspension(zero)
-    start_curves = problem.curves(start)
-    start_named, _ = problem.margins(start)
     sol = optx.least_squares(problem.residuals, solver, zero, max_steps=max_steps, throw=False)
-    designed = problem.suspension(sol.value)
-    curves = problem.curves(designed)
-    named, _ = problem.margins(designed)
-    return dict(
-        theta=sol.value,
-        result=sol.result,
-        n_steps=sol.stats["num_steps"],
-        start_curves=start_curves,
-        start_margins=start_named,
-        start_loss=0.5 * jnp.sum(problem.assemble(start_curves, start_named) ** 2),
-        curves=curves,
-        margins=named,
-        loss=0.5 * jnp.sum(problem.assemble(curves, named) ** 2),
-    )
+    return sol.value, sol.result, sol.stats["num_steps"]
 
 
 # ----------------------------------------------------------------------------------------
@@ -685,18 +677,18 @@ def design_geometry(
     problem, specs = _build_problem(suspension, targets, free, travel, wheel_radius,
                                     spring_rate, guard)  # fmt: skip
     labels, base = problem.labels, float(problem.heights[0])
-    out = jax.device_get(_run(problem, solver, max_steps))
-    start_curves, curves = out["start_curves"], out["curves"]
-    reason = _unassemblable(problem, suspension, start_curves, out["start_margins"],
-                            "start geometry")  # fmt: skip
+    zero = jnp.zeros(len(labels))
+    start_curves, start_margins, start_loss = jax.device_get(_evaluate(problem, zero))
+    reason = _unassemblable(problem, suspension, start_curves, start_margins, "start geometry")
     if reason is not None:
         raise ValueError(reason)
     _check_targets(specs, start_curves)
-    theta = out["theta"]
+    theta, result, n_steps = jax.device_get(_solve(problem, solver, max_steps))
     designed = problem.suspension(theta)
-    if _unassemblable(problem, designed, curves, out["margins"], "design") is not None:
+    curves, named, loss = jax.device_get(_evaluate(problem, jnp.asarray(theta)))
+    if _unassemblable(problem, designed, curves, named, "design") is not None:
         raise RuntimeError("bgjax bug: an accepted step left the assemblable region")
-    margins = {k: float(np.min(v)) for k, v in out["margins"].items()}
+    margins = {k: float(np.min(v)) for k, v in named.items()}
 
     def dataset(s, curves):
         out = {k: np.asarray(v)[1:] for k, v in curves.items() if k != "design_valid"}
@@ -731,11 +723,11 @@ def design_geometry(
         curves_after=dataset(designed, curves),
         lowest_margin=min(margins.values()),
         margins=margins,
-        loss=float(out["loss"]),
-        start_loss=float(out["start_loss"]),
-        converged=bool(out["result"] == optx.RESULTS.successful),
-        reason=optx.RESULTS[out["result"]] or "converged",
-        n_steps=int(out["n_steps"]),
+        loss=float(loss),
+        start_loss=float(start_loss),
+        converged=bool(result == optx.RESULTS.successful),
+        reason=optx.RESULTS[result] or "converged",
+        n_steps=int(n_steps),
         travel=travel,
         wheel_radius=float(wheel_radius),
         spring_rate=None if spring_rate is None else float(spring_rate),
