@@ -32,7 +32,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -152,7 +152,6 @@ class GeometryDesignResult:
     travel: np.ndarray
     wheel_radius: float
     spring_rate: float | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def met(self) -> bool:
@@ -229,7 +228,6 @@ class GeometryDesignResult:
                 "start_suspension": _module_record(self.start),
                 "curves_before": curves(self.curves_before),
                 "curves_after": curves(self.curves_after),
-                **self.extra,
             }
         )
 
