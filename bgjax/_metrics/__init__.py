@@ -1,6 +1,7 @@
 """Metrics layer: ISO 2631-1 frequency weightings and ride metrics of time series.
 
-It knows nothing of vehicle models: it takes sampled records and a sample interval.
+The time-series metrics know nothing of vehicle models: they take sampled records and a
+sample interval. The spectral ones (`_spectral`) take a linear vehicle and a road PSD.
 """
 
 from ._ride import (
@@ -13,6 +14,12 @@ from ._ride import (
     suspension_working_space as suspension_working_space,
     vdv as vdv,
     weighted_rms as weighted_rms,
+)
+from ._spectral import (
+    RideSpectra as RideSpectra,
+    SpectralQuadrature as SpectralQuadrature,
+    frequency_response as frequency_response,
+    spectral_ride_metrics as spectral_ride_metrics,
 )
 from ._weighting import (
     ISO2631_WEIGHTINGS as ISO2631_WEIGHTINGS,
