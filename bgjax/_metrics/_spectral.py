@@ -185,9 +185,9 @@ def _small_solve(sr, si, rr, ri):
     for i in range(n):
         accumulated = (0.0, 0.0)
         for j in range(n):
-            term = _cmul(*adjugate[i][j], rr[j], ri[j])
+            term = _cmul(adjugate[i][j][0][None], adjugate[i][j][1][None], rr[j], ri[j])
             accumulated = (accumulated[0] + term[0], accumulated[1] + term[1])
-        x = _cmul(*accumulated, *inv_det)
+        x = _cmul(*accumulated, inv_det[0][None], inv_det[1][None])
         xr.append(x[0])
         xi.append(x[1])
     return jnp.stack(xr), jnp.stack(xi)
@@ -233,7 +233,8 @@ class _Frf(eqx.Module):
         else:
             combine_r = jnp.moveaxis(combine_r, 0, -1)
             combine_i = jnp.moveaxis(combine_i, 0, -1)
-        zr = self.stiffness[..., None] - w**2 * self.mass[..., None]
+        w, w2 = w[None, None, :], (w**2)[None, None, :]  # explicit ranks
+        zr = self.stiffness[..., None] - w2 * self.mass[..., None]
         zi = w * self.damping[..., None]
         rr, ri, fr, fi = 0.0, 0.0, 0.0, 0.0
         for k in range(n_in):  # R = Σ_in (K̄ + jω B̄)[:, in] · combine[in]
@@ -255,7 +256,7 @@ class _Frf(eqx.Module):
             qr, qi = _body_wheel_solve(zr, zi, rr, ri, self.body)
         yr, yi = fr, fi
         for k in range(self.mass.shape[0]):  # Y += (c_q − ω² c_a + jω c_v)[:, k] Q[k]
-            a = self.out_position[:, k, None, None] - w**2 * self.out_acceleration[:, k, None, None]
+            a = self.out_position[:, k, None, None] - w2 * self.out_acceleration[:, k, None, None]
             b = w * self.out_velocity[:, k, None, None]
             yr, yi = yr + a * qr[None, k] - b * qi[None, k], yi + a * qi[None, k] + b * qr[None, k]
         return jnp.moveaxis(yr, -1, 0), jnp.moveaxis(yi, -1, 0)
@@ -274,7 +275,7 @@ def _body_wheel_solve(zr, zi, rr, ri, body: int):
     sr, si = zr[:b, :b], zi[:b, :b]
     ur, ui = rr[:b], ri[:b]
     for c in range(b, n):
-        gr, gi = _cmul(zr[:b, c], zi[:b, c], inv_r[c - b], inv_i[c - b])  # (b, n_w)
+        gr, gi = _cmul(zr[:b, c], zi[:b, c], inv_r[None, c - b], inv_i[None, c - b])
         tr, ti = _cmul(gr[:, None], gi[:, None], zr[None, c, :b], zi[None, c, :b])
         sr, si = sr - tr, si - ti
         tr, ti = _cmul(gr[:, None], gi[:, None], rr[None, c], ri[None, c])
@@ -284,9 +285,9 @@ def _body_wheel_solve(zr, zi, rr, ri, body: int):
     for c in range(b, n):
         vr, vi = rr[c], ri[c]
         for i in range(b):
-            tr, ti = _cmul(zr[c, i], zi[c, i], xb_r[i], xb_i[i])
+            tr, ti = _cmul(zr[None, c, i], zi[None, c, i], xb_r[i], xb_i[i])
             vr, vi = vr - tr, vi - ti
-        vr, vi = _cmul(vr, vi, inv_r[c - b], inv_i[c - b])
+        vr, vi = _cmul(vr, vi, inv_r[None, c - b], inv_i[None, c - b])
         xw_r.append(vr)
         xw_i.append(vi)
     return (
@@ -459,6 +460,8 @@ def _modes(mass, damping, stiffness):
 def _cumulative(u, centres, widths, outer, delay, quadrature: SpectralQuadrature):
     """`Φ` at `u = ln n` (the grading density's integral), `centres` etc. in cycles/m."""
     n = jnp.exp(u)[..., None]
+    lead = (None,) * jnp.ndim(u)
+    centres, widths, outer = centres[lead], widths[lead], outer[lead]
     modes = jnp.arcsinh((n - centres) / widths) - jnp.arcsinh((n - centres) / outer)
     return (
         quadrature.log_density * u
@@ -737,8 +740,8 @@ def _spectral_metrics(
         n_p, omega_p = panel
         # e^{−j2πn·x} for a wheel x behind the front axle, in its track's column
         phase = -2 * jnp.pi * n_p[:, None] * (behind[None, :] * wheelbase_s)
-        cr = jnp.cos(phase)[..., None] * selection
-        ci = jnp.sin(phase)[..., None] * selection
+        cr = jnp.cos(phase)[..., None] * selection[None]
+        ci = jnp.sin(phase)[..., None] * selection[None]
         yr, yi = frf(omega_p, cr, ci)  # (n_p, n_out, n_cols)
         power = jnp.sum(yr**2 + yi**2, axis=-1)
         if n_cols == 2:
