@@ -1,10 +1,44 @@
 """Writing files safely: whole or not at all, and never over an existing file unless asked."""
 
+import contextlib
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["write_atomically"]
+__all__ = ["replacing_folder", "write_atomically"]
+
+
+@contextlib.contextmanager
+def replacing_folder(out: str | os.PathLike, force: bool) -> Iterator[Path]:
+    """A fresh folder beside `out` to write a report into; when the block ends without an
+    error it replaces `out`, else it is removed and `out` is left as it was.
+
+    An existing `out` raises `FileExistsError` unless `force`. The folder it replaces is
+    moved aside under a fresh name first and removed last (a fixed name, left behind by a
+    crash, would block every later `force`), so an interrupted write leaves the old folder or
+    the new one, never a mix."""
+    out = Path(out)
+    if out.exists() and not force:
+        raise FileExistsError(
+            f"output folder {out} exists; pass force=True (--force on the command line) to "
+            "replace it"
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        yield tmp
+        if out.exists():
+            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            os.replace(out, aside / out.name)
+            os.replace(tmp, out)
+            shutil.rmtree(aside, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def write_atomically(target: Path, content: bytes, overwrite: bool) -> None:

@@ -44,8 +44,6 @@ import functools
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +57,7 @@ import optax
 import optimistix as optx
 
 from .._identify._parameters import ParameterSpace
+from .._io import replacing_folder
 from .._junction import DoubleWishboneSuspension, SwingAxleSuspension
 from .._kinematics import (
     DOUBLE_WISHBONE_LOOPS,
@@ -1355,14 +1354,7 @@ def write_design_report(
     """
     if result is None and pareto is None:
         raise ValueError("nothing to report: pass a DesignResult and/or a ParetoResult")
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(
-            f"output folder {out} exists; pass force=True (--force) to replace it"
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with replacing_folder(out, force) as tmp:
         record = dict(extra or {})
         text = []
         if result is not None:
@@ -1379,14 +1371,4 @@ def write_design_report(
             json.dumps(_finite_json(record), indent=2, allow_nan=False) + "\n"
         )
         (tmp / "table.txt").write_text("\n".join(text))
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return Path(out)

@@ -29,8 +29,6 @@ import dataclasses
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._io import write_atomically
+from .._io import replacing_folder, write_atomically
 from .._junction import DoubleWishboneSuspension, SwingAxleSuspension
 from .._kinematics import DOUBLE_WISHBONE_LOOPS, DoubleWishboneState, kinematic_curves
 from .._kinematics._curves import VARIABLES, _to_dataset
@@ -851,15 +849,7 @@ def write_geometry_report(
     """
     from .._models import save_vehicle
 
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(
-            f"output folder {out} exists; pass force=True (--force on the command line) to "
-            "replace it"
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with replacing_folder(out, force) as tmp:
         record = {**result.record(), **(extra or {})}
         (tmp / "result.json").write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
         (tmp / "table.txt").write_text(result.format_table() + "\n")
@@ -870,15 +860,4 @@ def write_geometry_report(
         if vehicle is not None:
             save_vehicle(tmp / "vehicle.json", vehicle, description="geometry by "
                          "bgjax.design_geometry")  # fmt: skip
-        if out.exists():
-            # A fresh name: a fixed one left behind by a crash would block every later force.
-            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            os.replace(out, aside / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(aside, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return Path(out)

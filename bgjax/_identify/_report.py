@@ -3,12 +3,11 @@
 import json
 import math
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .._io import replacing_folder
 from ._uncertainty import WHITENESS_LEVEL
 
 __all__ = ["format_table", "write_fit_report"]
@@ -324,15 +323,7 @@ def write_fit_report(
     **Returns:** the folder written."""
     from .._models import save_vehicle
 
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(
-            f"output folder {out} exists; pass force=True (--force on the "
-            "command line) to replace it"
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with replacing_folder(out, force) as tmp:
         (tmp / "result.json").write_text(
             json.dumps(_record(result, units, truth, extra or {}), indent=2) + "\n"
         )
@@ -342,16 +333,4 @@ def write_fit_report(
         _plots(tmp, result, runs, simulated)
         if result.road == "estimated":
             _write_roads(tmp, result)
-        if out.exists():
-            # A fresh name: a fixed one left behind by a crash would block every later force.
-            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            old = aside / out.name
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(aside, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return Path(out)
