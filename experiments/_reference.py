@@ -17,12 +17,24 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FULL_CAR_CHANNELS", "full_car_matrices", "iso8608_tracks", "simulate_full_car"]
+__all__ = [
+    "FULL_CAR_CHANNELS",
+    "REFERENCE_CAR",
+    "full_car_matrices",
+    "iso8608_tracks",
+    "simulate_full_car",
+]
 
 CORNERS = ("FL", "FR", "RL", "RR")
 FULL_CAR_CHANNELS = ("heave_acceleration", "roll_acceleration", "pitch_acceleration") + tuple(
     f"suspension_deflection_{c}" for c in CORNERS
 )
+# The 7-DOF car the identification experiments generate data with (SI units).
+REFERENCE_CAR = dict(
+    m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=[40.0, 41.0, 36.0, 35.0],
+    k_s=[30000.0, 28000.0, 25000.0, 26000.0], b_s=[2200.0, 2000.0, 1900.0, 2100.0],
+    k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
+)  # fmt: skip
 # ISO 8608 class roughness G_d(n0) [m³] at n0 = 0.1 cycles/m (geometric class means).
 ISO8608_ROUGHNESS = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
 

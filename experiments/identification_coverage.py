@@ -41,14 +41,15 @@ from experiments._common import (
     run_cli,
     write_outputs,
 )
-from experiments._reference import FULL_CAR_CHANNELS, iso8608_tracks, simulate_full_car
+from experiments._reference import (
+    FULL_CAR_CHANNELS,
+    REFERENCE_CAR,
+    iso8608_tracks,
+    simulate_full_car,
+)
 
 NAME = "identification_coverage"
-TRUTH = dict(
-    m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=[40.0, 41.0, 36.0, 35.0],
-    k_s=[30000.0, 28000.0, 25000.0, 26000.0], b_s=[2200.0, 2000.0, 1900.0, 2100.0],
-    k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
-)  # fmt: skip
+TRUTH = REFERENCE_CAR
 LABELS = tuple(f"k_s_{c}" for c in ("FL", "FR", "RL", "RR")) + tuple(
     f"b_s_{c}" for c in ("FL", "FR", "RL", "RR")
 )

@@ -45,14 +45,10 @@ from experiments._common import (
     run_cli,
     write_outputs,
 )
-from experiments._reference import full_car_state_space, iso8608_tracks
+from experiments._reference import REFERENCE_CAR, full_car_state_space, iso8608_tracks
 
 NAME = "identification_without_road"
-TRUTH = dict(
-    m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=[40.0, 41.0, 36.0, 35.0],
-    k_s=[30000.0, 28000.0, 25000.0, 26000.0], b_s=[2200.0, 2000.0, 1900.0, 2100.0],
-    k_t=200000.0, b_t=60.0, a=1.1, b=1.5, t_f=1.5, t_r=1.48,
-)  # fmt: skip
+TRUTH = REFERENCE_CAR
 CORNERS = ("FL", "FR", "RL", "RR")
 CHANNELS = (
     ("heave_acceleration", "roll_acceleration", "pitch_acceleration")

@@ -250,13 +250,8 @@ def _smoothed(theta, problem: RoadFreeProblem):
                               system.wheel_road)  # fmt: skip
         n_x = system.n_vehicle_states
         out.append((road, jnp.sqrt(jnp.maximum(road_var, 0.0)), smoothed.states[:, :n_x],
-                    standardised, measured_prediction(y, smoothed.innovations)))  # fmt: skip
+                    standardised, y - smoothed.innovations))  # fmt: skip
     return out
-
-
-def measured_prediction(measured, innovations):
-    """The filter's one-step prediction of each sample, `y_k − ν_k`."""
-    return measured - innovations
 
 
 def fit_without_road(

@@ -39,7 +39,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from .._types import Array, Float
-from ._road_free import RoadStateSpace, _decorrelated, _safe_sqrt, _symmetric
+from ._road_free import RoadStateSpace, _decorrelated, _symmetric
 
 __all__ = [
     "SteadyFilter",
@@ -217,22 +217,28 @@ def steady_smoother(
 def warmup_samples(kf: SteadyFilter, n_times: int, tolerance: float = 1e-2) -> int:
     """How many samples the filter's start-up needs: the first `k` with
     `‖S^{-1/2} C F^k P^{1/2}‖₂ ≤ tolerance` (the effect of a start that is one standard
-    deviation off, on the standardised innovations), at most `n_times`. Host-side numpy."""
+    deviation off, on the standardised innovations), at most `n_times`. Host-side numpy: the
+    norm is found at `k = 1, 2, 4, ...` by squaring `F`, then bisected between the last two
+    powers (the start-up decays with `F`, so a few matrix powers, not one step per sample)."""
     f = np.asarray(kf.closed_loop)
-    factor = np.asarray(kf.innovation_factor)
     p = np.asarray(kf.predicted)
     vals, vecs = np.linalg.eigh(0.5 * (p + p.T))
     root = vecs * np.sqrt(np.clip(vals, 0.0, None))
-    influence = np.linalg.solve(factor, np.asarray(kf.output))
-    block = influence @ root
-    for k in range(n_times):
-        if np.linalg.norm(block, 2) <= tolerance:
-            return k
-        influence = influence @ f
-        block = influence @ root
-    return n_times
+    influence = np.linalg.solve(np.asarray(kf.innovation_factor), np.asarray(kf.output))
 
+    def small(k):
+        return np.linalg.norm(influence @ np.linalg.matrix_power(f, k) @ root, 2) <= tolerance
 
-def road_std(covariance, wheel_road):
-    """Per wheel, the standard deviation of the road height from a state covariance."""
-    return _safe_sqrt(jnp.einsum("ri,ij,rj->r", wheel_road, covariance, wheel_road))
+    if small(0):
+        return 0
+    hi = 1
+    while hi < n_times and not small(hi):
+        hi *= 2
+    if hi >= n_times and not small(n_times):
+        return n_times
+    lo = hi // 2  # not small at lo (or lo = 0)
+    hi = min(hi, n_times)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if small(mid) else (mid, hi)
+    return hi
