@@ -61,8 +61,8 @@ def run_benchmark(config: Config, progress=print) -> dict:
     base = bgjax.example_full_car()
     tracks = bgjax.IndependentTracks()
     keys = jax.random.split(jax.random.key(0), 2)
-    k_s = base.k_s * (1 + 0.2 * jax.random.uniform(keys[0], (config.batch, 4)))
-    b_s = base.b_s * (1 + 0.5 * jax.random.uniform(keys[1], (config.batch, 4)))
+    k_s = base.k_s[None, :] * (1 + 0.2 * jax.random.uniform(keys[0], (config.batch, 4)))
+    b_s = base.b_s[None, :] * (1 + 0.5 * jax.random.uniform(keys[1], (config.batch, 4)))
 
     def car_of(k, b):
         return eqx.tree_at(lambda c: (c.k_s, c.b_s), base, (k, b))
