@@ -6,7 +6,9 @@ of synthetic ride data for the identification experiments.
   z_RR]`, `x` forward, `y` to the right, `z` up, the body above corner `c` at
   `z + y_c φ − x_c θ`).
 - `iso8608_tracks`: two independent tracks of an ISO 8608 road (waviness 2) as sums of
-  cosines with random phases, evaluated exactly at any distance.
+  cosines with random phases in ISO 8608's tabulated band, evaluated exactly at any distance.
+- `iso8608_markov_track`: one ISO 8608 track (waviness 2) with its white slope unbounded
+  above (flat below the lower band edge), sampled exactly at any set of distances.
 - `simulate_full_car`: `scipy.signal.lsim` of the car's state space for road samples that are
   linearly interpolated in time (lsim's first-order hold), from a given initial state.
 
@@ -21,6 +23,7 @@ __all__ = [
     "FULL_CAR_CHANNELS",
     "REFERENCE_CAR",
     "full_car_matrices",
+    "iso8608_markov_track",
     "iso8608_tracks",
     "simulate_full_car",
 ]
@@ -99,6 +102,35 @@ def iso8608_tracks(rng: np.random.Generator, road_class: str, *, n_tracks: int =
         return out
 
     return profile
+
+
+def iso8608_markov_track(rng: np.random.Generator, road_class: str, distances, *,
+                         min_frequency: float = 0.011) -> np.ndarray:  # fmt: skip
+    """Heights [m] of one ISO 8608 track (waviness 2) at `distances` [m] (any order, repeats
+    allowed), exactly.
+
+    With waviness 2 the slope is white: `G_d(n) = G_d(n0) n0² / n²`, here flattened below
+    `n_lo = min_frequency`, `G_d(n) = G_d(n0) n0² / (n² + n_lo²)`: the height is then an
+    Ornstein–Uhlenbeck process in distance, `dz/ds = −α z + σ ξ` (`α = 2π n_lo`,
+    `σ² = 2π² n0² G_d(n0)`, `ξ` of unit two-sided PSD), whose one-sided PSD is
+    `2σ²/(α² + 4π² n²)`, the expression above. Its values at sorted points follow the
+    exact autoregression `z_{i+1} = e^{−α Δ_i} z_i + N(0, σ²/(2α) (1 − e^{−2α Δ_i}))` from a
+    stationary start; no band-limited synthesis, so the road is as rough at short waves as
+    ISO 8608's slope says (a real road, before the tyre's contact patch smooths it)."""
+    s = np.asarray(distances, dtype=float)
+    order = np.argsort(s, kind="stable")
+    sorted_s = s[order]
+    alpha = 2.0 * np.pi * min_frequency
+    variance = 2.0 * np.pi**2 * 0.1**2 * ISO8608_ROUGHNESS[road_class] / (2.0 * alpha)
+    decay = np.exp(-alpha * np.diff(sorted_s))
+    steps = np.sqrt(variance * (1.0 - decay**2)) * rng.normal(size=decay.size)
+    z = np.empty(s.size)
+    z[0] = np.sqrt(variance) * rng.normal()
+    for i in range(decay.size):  # a recursion over points: the generator's only loop
+        z[i + 1] = decay[i] * z[i] + steps[i]
+    out = np.empty(s.size)
+    out[order] = z
+    return out
 
 
 def full_car_state_space(car: dict):

@@ -45,7 +45,12 @@ from experiments._common import (
     run_cli,
     write_outputs,
 )
-from experiments._reference import REFERENCE_CAR, full_car_state_space, iso8608_tracks
+from experiments._reference import (
+    REFERENCE_CAR,
+    full_car_state_space,
+    iso8608_markov_track,
+    iso8608_tracks,
+)
 
 NAME = "identification_without_road"
 TRUTH = REFERENCE_CAR
@@ -62,21 +67,34 @@ SPEED, ROAD_CLASS, NOISE = 15.0, "C", 0.05
 BAND = (0.05, 2.0)  # cycles/m, for the road's error
 
 
-def make_run(seed: int, *, duration: float, rate: float):
+def make_run(seed: int, *, duration: float, rate: float, road_kind: str = "white_slope"):
     """One synthetic run: `(ts, road (n, 4), measured (n, 11))`.
 
-    The wheel accelerations are the wheel rows of `ẋ = A x + B_z z0 + B_v ż0` with `ż0` the
-    slope of the road's linear interpolant over the interval that starts at each sample."""
+    `road_kind`: `"white_slope"`, ISO 8608's slope unbounded above, sampled exactly under
+    each wheel (`iso8608_markov_track`); `"band_limited"`, a sum of cosines in ISO 8608's
+    tabulated band 0.011–2.83 cycles/m (`iso8608_tracks`, as `bgjax.iso8608_profile`).
+    The vehicle sees the road linear between samples (lsim's first-order hold). The wheel
+    accelerations are the wheel rows of `ẋ = A x + B_z z0 + B_v ż0` with `ż0` the slope of
+    the road's linear interpolant over the interval that starts at each sample."""
     import scipy.signal
 
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate
     ts = np.arange(int(round(duration * rate)) + 1) * dt
-    profile = iso8608_tracks(rng, ROAD_CLASS)
     wheelbase = TRUTH["a"] + TRUTH["b"]
     s = 20.0 + SPEED * ts
-    road = np.stack([profile(s, 0), profile(s, 1), profile(s - wheelbase, 0),
-                     profile(s - wheelbase, 1)], axis=1)  # fmt: skip
+    if road_kind == "white_slope":
+        # Front and rear points of a track in one exact sample of its process.
+        left, right = (iso8608_markov_track(rng, ROAD_CLASS, np.concatenate([s, s - wheelbase]))
+                       for _ in range(2))  # fmt: skip
+        n = s.size
+        road = np.stack([left[:n], right[:n], left[n:], right[n:]], axis=1)
+    elif road_kind == "band_limited":
+        profile = iso8608_tracks(rng, ROAD_CLASS)
+        road = np.stack([profile(s, 0), profile(s, 1), profile(s - wheelbase, 0),
+                         profile(s - wheelbase, 1)], axis=1)  # fmt: skip
+    else:
+        raise ValueError(f"road_kind must be 'white_slope' or 'band_limited', got {road_kind!r}")
     road = road - road[0].mean() + rng.uniform(0.01, 0.02)  # the car meets it at rest
     a, b_z, b_v, c = full_car_state_space(TRUTH)
     # lsim of x̃ = x − B_v z0, driven by z0 alone (linear interpolation exact); its output

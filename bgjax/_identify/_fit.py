@@ -253,6 +253,7 @@ def fit(
     warmup: float | Sequence[float] | None = None,
     weights: Mapping[str, float] | None = None,
     band: tuple[float, float] | None = None,
+    road_band: tuple[float, float | None] | None = None,
     covariance: str = "hac",
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser | None = None,
     starts: Sequence[Mapping[str, object]] | None = None,
@@ -287,6 +288,10 @@ def fit(
       takes to decay to 1 %.
     - `weights`: optional per-channel weight on top of the normalisation by the channel's RMS.
     - `band`: optional `(f_lo, f_hi)` [Hz]: fit the residual spectrum in this band only.
+    - `road_band`: for runs without a road only, the latent road's band `(n_lo, n_hi)`
+      [cycles/m], `n_hi` may be `None`. Default `(0.011, None)`: ISO 8608's white slope above
+      0.011 cycles/m, up to what the sampling resolves (real roads); give an upper edge for
+      roads synthesised in a band (`iso8608_profile`'s 2.83 cycles/m) and sampled finer.
     - `covariance`: `"hac"` (default): intervals robust to coloured and cross-correlated
       residuals (a sandwich with a Newey–West long-run covariance, bandwidth from the data;
       per frequency bin for band-limited fits); `"classical"`: `s² (JᵀJ)⁻¹`, right only for
@@ -311,8 +316,13 @@ def fit(
     road_free = _road_free_runs(runs)
     if road_free:
         return _fit_without_road(model, runs, free, initial_state, warmup, weights, band,
-                                 covariance, solver, starts, n_starts, max_steps, rtol,
-                                 progress)  # fmt: skip
+                                 road_band, covariance, solver, starts, n_starts, max_steps,
+                                 rtol, progress)  # fmt: skip
+    if road_band is not None:
+        raise ValueError(
+            "road_band is the latent road's band of runs without a road; these runs have "
+            "their road measured (for a band of the residual spectrum, use band=)"
+        )
     runs = _check_runs(model, runs)
     space = ParameterSpace(model, free)
     weights = dict(weights or {})
@@ -547,8 +557,8 @@ def _road_free_runs(runs) -> bool:
 
 
 def _fit_without_road(
-    model, runs, free, initial_state, warmup, weights, band, covariance, solver, starts,
-    n_starts, max_steps, rtol, progress,
+    model, runs, free, initial_state, warmup, weights, band, road_band, covariance, solver,
+    starts, n_starts, max_steps, rtol, progress,
 ) -> FitResult:  # fmt: skip
     """`fit` for runs without a road: maximum likelihood with the road latent
     (`_road_free_fit`). Options of the least-squares route that have no meaning here are
@@ -571,8 +581,9 @@ def _fit_without_road(
             "maximum likelihood with the road estimated (the initial state from the filter's "
             "stationary prior, the intervals from the observed information)"
         )
+    options = {} if road_band is None else {"road_band": road_band}
     fields = fit_without_road(model, runs, free=free, warmup=warmup, max_steps=max_steps,
-                              rtol=rtol, progress=progress)  # fmt: skip
+                              rtol=rtol, progress=progress, **options)  # fmt: skip
     return FitResult(**fields, state_names=_state_names(model))
 
 

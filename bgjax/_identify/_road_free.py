@@ -433,8 +433,9 @@ def road_state_space(
       a full car is `(0, 1, 0, 1)` (left, right).
     - `delay_of_wheel`: per wheel, how long after its track's head it meets the same road [s]
       (a full car's rear wheels: `wheelbase/speed`); default no delay. The road state then
-      holds each track's samples over the longest delay (a delay line), and a delay between
-      two samples interpolates between them. It must be a concrete number, as must `dt`.
+      holds each track's samples over the longest delay (a delay line); a delay between two
+      samples adds the road's exact points at that lag (`_RoadTracks`), not an interpolation.
+      It must be a concrete number, as must `dt`.
     - `band`: `(n_lo, n_hi)` [cycles/m], the road's band; default `None`, the random walk
       (ISO 8608's PSD at every `n`). With `n_lo > 0` the head of each track is an
       Ornstein–Uhlenbeck process (the PSD flat below `n_lo`), which makes the whole model

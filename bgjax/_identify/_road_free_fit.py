@@ -1,10 +1,15 @@
 """Fitting a vehicle to ride data without a measured road: maximum likelihood, the road latent.
 
 Each run's road is an ISO 8608 process (waviness 2) in the state of the vehicle's exact
-discrete-time model (`road_state_space`): per track ISO 8608's PSD in its tabulated band
-(`BAND`, 0.011 to 2.83 cycles/m, as `iso8608_profile` synthesises roads; flat below, falling
-as `n⁻⁴` above: a height and a slope state per track, stationary), the full car's rear wheels
-meeting the front track `wheelbase/speed` later through a delay line of exact road points.
+discrete-time model (`road_state_space`): per track a white slope, so ISO 8608's PSD from the
+band's lower edge (`BAND`, 0.011 cycles/m) up to whatever the sampling resolves, flat below
+it (the height an Ornstein–Uhlenbeck process in distance: one state per track, stationary);
+the full car's rear wheels meet the front track `wheelbase/speed` later through a delay line
+of exact road points. Real roads keep ISO 8608's slope well beyond its tabulated band (to
+several cycles/m, where the tyre's contact patch smooths them); a road synthesised *within*
+the band only (`iso8608_profile`'s default upper edge 2.83 cycles/m), sampled finely enough to
+resolve that edge, has less short-wave content than this model: `road_band=(0.011, 2.83)`
+gives the model that edge (a first-order roll-off, an approximation of a sharp edge).
 The Kalman filter of that model gives the data's Gaussian likelihood as a function of
 everything unknown at once:
 
@@ -40,7 +45,6 @@ import optimistix as optx
 from .._models import FullCar, HalfCar, NonlinearHalfCar, QuarterCar
 from .._roads import WheelInputs, iri
 from .._roads._iso8608 import (
-    ISO8608_MAX_SPATIAL_FREQUENCY,
     ISO8608_MIN_SPATIAL_FREQUENCY,
     ISO8608_ROUGHNESS,
 )
@@ -52,8 +56,8 @@ from ._uncertainty import whiteness as _whiteness
 
 __all__ = ["BAND", "RoadEstimateResult", "fit_without_road", "road_class_of"]
 
-BAND = (ISO8608_MIN_SPATIAL_FREQUENCY, ISO8608_MAX_SPATIAL_FREQUENCY)
-"""The road model's band [cycles/m]: ISO 8608's tabulated band, as `iso8608_profile`'s."""
+BAND = (ISO8608_MIN_SPATIAL_FREQUENCY, None)
+"""The road model's default band [cycles/m]: ISO 8608's lower edge, no upper edge."""
 
 _START_ROUGHNESS = ISO8608_ROUGHNESS["C"]
 _MAX_ROAD_STATES = 400
@@ -157,15 +161,16 @@ class RoadFreeProblem(eqx.Module):
     measured: tuple
     roughness0: jax.Array
     noise0: jax.Array
+    skips: jax.Array
+    n_values: jax.Array
     dts: tuple[float, ...] = eqx.field(static=True)
     speeds: tuple[float, ...] = eqx.field(static=True)
-    skips: tuple[int, ...] = eqx.field(static=True)
     channels: tuple[tuple[str, ...], ...] = eqx.field(static=True)
     noise_index: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     tracks: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     delays: tuple[tuple[float, ...], ...] = eqx.field(static=True)
+    band: tuple[float, float | None] = eqx.field(static=True)
     n_doublings: int = eqx.field(static=True)
-    n_values: int = eqx.field(static=True)
 
     @property
     def n_vehicle(self) -> int:
@@ -193,7 +198,7 @@ class RoadFreeProblem(eqx.Module):
                 channels=self.channels[i],
                 track_of_wheel=self.tracks[i],
                 delay_of_wheel=self.delays[i],
-                band=BAND,
+                band=self.band,
             )
             variance = noise[jnp.asarray(self.noise_index[i])]
             out.append((system, steady_filter(system, variance, self.n_doublings)))
@@ -201,14 +206,19 @@ class RoadFreeProblem(eqx.Module):
 
     def negative_log_likelihood(self, theta):
         total = 0.0
-        for (_, kf), y, skip in zip(self.filters(theta), self.measured, self.skips):
-            total = total - steady_log_likelihood(kf, y, skip)[0]
+        for i, ((_, kf), y) in enumerate(zip(self.filters(theta), self.measured)):
+            total = total - steady_log_likelihood(kf, y, self.skips[i])[0]
         return total
 
 
 @eqx.filter_jit
 def _mean_nll(theta, problem: RoadFreeProblem):
     return problem.negative_log_likelihood(theta) / problem.n_values
+
+
+@eqx.filter_jit
+def _filters(theta, problem: RoadFreeProblem):
+    return problem.filters(theta)
 
 
 @eqx.filter_jit
@@ -260,6 +270,7 @@ def fit_without_road(
     *,
     free,
     warmup: float | Sequence[float] | None = None,
+    road_band: tuple[float, float | None] = BAND,
     max_steps: int = 200,
     rtol: float = 1e-8,
     atol: float = 1e-8,
@@ -272,6 +283,18 @@ def fit_without_road(
             "a fit without a measured road needs a linear vehicle; the nonlinear-geometry half "
             "car is not supported (fit its linearisation, `model.linearised()`)"
         )
+    try:
+        lo, hi = road_band
+        valid = float(lo) > 0 and (hi is None or float(hi) > float(lo))
+    except (TypeError, ValueError):
+        valid = False
+    if not valid:
+        raise ValueError(
+            f"road_band must be (n_lo, n_hi) or (n_lo, None) in cycles/m with 0 < n_lo < n_hi "
+            f"(a lower edge makes the road stationary, as the steady filter needs), got "
+            f"{road_band!r}"
+        )
+    road_band = (float(lo), None if hi is None else float(hi))
     space = ParameterSpace(model, free)
     for run in runs:
         _check_identifiable(model, run, [p.path for p in space.parameters])
@@ -317,14 +340,19 @@ def fit_without_road(
             noise0=jnp.asarray(noise0),
             dts=tuple(dts),
             speeds=tuple(speeds),
-            skips=tuple(skips),
+            skips=jnp.asarray(skips, dtype=int),
             channels=tuple(r.channels for r in runs),
             noise_index=tuple(tuple(noise_names.index(c) for c in r.channels) for r in runs),
             tracks=tuple(tracks),
             delays=tuple(delays),
+            band=road_band,
             n_doublings=n_doublings,
-            n_values=sum(
-                (r.measured.shape[0] - s) * r.measured.shape[1] for r, s in zip(runs, skips)
+            n_values=jnp.asarray(
+                float(
+                    sum(
+                        (r.measured.shape[0] - s) * r.measured.shape[1] for r, s in zip(runs, skips)
+                    )
+                )
             ),  # fmt: skip
         )
 
@@ -336,7 +364,7 @@ def fit_without_road(
     if len(warmups) != len(runs):
         raise ValueError(f"warmup needs one value per run ({len(runs)}), got {len(warmups)}")
     radius = 0.0
-    for i, ((_, kf), run) in enumerate(zip(eqx.filter_jit(probe.filters)(theta0), runs)):
+    for i, ((_, kf), run) in enumerate(zip(_filters(theta0, probe), runs)):
         n_t = run.measured.shape[0]
         if warmups[i] is None:
             skip = warmup_samples(kf, n_t, _WARMUP_TOLERANCE)
@@ -349,9 +377,10 @@ def fit_without_road(
             )
         skips.append(skip)
         radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(np.asarray(kf.closed_loop))))))
-    # ρ^(2·2^j) ≤ e^-60: 2^j ≥ 30/(-ln ρ); three doublings more as margin.
+    # ρ^(2·2^j) ≤ e^-60: 2^j ≥ 30/(-ln ρ); three doublings more as margin. Rounded up to a
+    # multiple of ten (a static size), so that runs alike reuse one compiled program.
     needed = math.log2(30.0 / max(-math.log(min(radius, 1 - 1e-12)), 1e-12)) + 3
-    problem = build(int(min(max(math.ceil(needed), 10), 40)), skips)
+    problem = build(int(min(max(10 * math.ceil(needed / 10), 20), 40)), skips)
 
     solver = optx.BFGS(rtol=rtol, atol=atol)
     theta = theta0
@@ -460,7 +489,7 @@ def fit_without_road(
     }
     residuals = np.concatenate(
         [np.asarray(s[3])[k:].ravel() for s, k in zip(smoothed, skips)]
-    ) / math.sqrt(problem.n_values)
+    ) / math.sqrt(float(problem.n_values))
     return dict(
         model=space.apply(model, jnp.asarray(p_hat)),
         labels=labels,
@@ -488,6 +517,6 @@ def fit_without_road(
         road="estimated",
         road_estimates=tuple(estimates),
         noise_std=noise,
-        log_likelihood=-float(history[-1]) * problem.n_values,
+        log_likelihood=-float(history[-1]) * float(problem.n_values),
         predictions=tuple(fitted),
     )
