@@ -95,37 +95,52 @@ def test_steady_likelihood_equals_dense_gaussian_density():
     assert standardised.shape == (n_t, n_y)
 
 
+EDGED_BAND = (0.011, 2.83)  # ISO 8608's tabulated band, as `iso8608_profile` synthesises
+
+
 def _continuous_road(speed, roughness, band):
-    """The road head's continuous model in numpy: `(F, L Lᵀ)` of `[z, z']` (module docstring
-    of `_road_free`), written out again here."""
-    alpha, beta = 2 * math.pi * band[0], 2 * math.pi * band[1]
+    """The road head's continuous model in numpy: `(F, L Lᵀ)` of `z` (no upper edge) or of
+    `[z, z']` (module docstring of `_road_free`), written out again here."""
+    alpha = 2 * math.pi * band[0]
     q = 2 * math.pi**2 * N0**2 * roughness * speed
+    if band[1] is None:
+        return np.array([[-alpha * speed]]), np.array([[q]])
+    beta = 2 * math.pi * band[1]
     f = np.array([[-alpha * speed, speed], [0.0, -beta * speed]])
     return f, np.array([[0.0, 0.0], [0.0, beta**2 * q]])
 
 
-def test_road_band_variance_and_delay_line_against_the_continuous_process():
+def _height_psd(n, roughness, band):
+    """ISO 8608's PSD shaped by the band edges: flat below `n_lo`, `n⁻⁴` above `n_hi`."""
+    alpha = 2 * math.pi * band[0]
+    psd = roughness * N0**2 * 4 * math.pi**2 / (4 * math.pi**2 * n**2 + alpha**2)
+    if band[1] is not None:
+        beta = 2 * math.pi * band[1]
+        psd = psd * beta**2 / (4 * math.pi**2 * n**2 + beta**2)
+    return psd
+
+
+@pytest.mark.parametrize("band", [BAND, EDGED_BAND], ids=["white_slope", "upper_edge"])
+def test_road_band_variance_and_delay_line_against_the_continuous_process(band):
     """The discrete road state's stationary covariance (register points included) equals the
     continuous process's autocovariance at the points' distances; the height's variance is
-    the integral of its PSD between the band's edges and beyond."""
+    the integral of its PSD, which is ISO 8608's between the band's edges."""
     speed, dt, roughness = 15.0, 0.005, 256e-6
     delay = 0.1734  # 34.68 samples: a fractional delay
-    track = rf._RoadTracks((0, 0), (0.0, delay / dt), BAND)
+    track = rf._RoadTracks((0, 0), (0.0, delay / dt), band)
     phi, g, wheel, _, q = (np.asarray(x) for x in track.matrices(
         jnp.asarray(speed), jnp.asarray(dt), jnp.asarray(
             2 * math.pi**2 * N0**2 * roughness * speed), jnp.float64))  # fmt: skip
     stationary = scipy.linalg.solve_discrete_lyapunov(phi, g @ q @ g.T)
-    f, llt = _continuous_road(speed, roughness, BAND)
+    f, llt = _continuous_road(speed, roughness, band)
     sigma = scipy.linalg.solve_continuous_lyapunov(f, -llt)
-    # Height variance: ∫ PSD dn, PSD = G n0² β² / ((n² + n_lo²)(n² 4π² + β²)) · 4π²... by
-    # quadrature of |H(2πn)|² over all n.
-    n = np.geomspace(1e-5, 1e3, 400001)
-    alpha, beta = 2 * math.pi * BAND[0], 2 * math.pi * BAND[1]
-    psd = roughness * N0**2 * beta**2 * 4 * math.pi**2 / (
-        (4 * math.pi**2 * n**2 + alpha**2) * (4 * math.pi**2 * n**2 + beta**2))  # fmt: skip
-    # (below n = 1e-5 the PSD is flat: its share there is psd[0]·n[0])
-    np.testing.assert_allclose(sigma[0, 0], np.trapezoid(psd, n) + psd[0] * n[0], rtol=1e-5)
-    # Between the band edges the PSD is ISO 8608's to within the filters' roll-off.
+    n = np.geomspace(1e-5, 1e5, 800001)
+    psd = _height_psd(n, roughness, band)
+    # Below n = 1e-5 the PSD is flat: its share there is psd[0]·n[0]; above 1e5 the tail of
+    # n⁻² (or n⁻⁴) adds psd[-1]·n[-1] (or a third of it).
+    tail = psd[-1] * n[-1] * (1.0 if band[1] is None else 1.0 / 3.0)
+    np.testing.assert_allclose(sigma[0, 0], np.trapezoid(psd, n) + psd[0] * n[0] + tail,
+                               rtol=1e-5)  # fmt: skip
     mid = (n > 0.1) & (n < 0.3)
     np.testing.assert_allclose(psd[mid], roughness * (n[mid] / N0) ** -2, rtol=0.02)
     # The rear wheel's road is the front's `delay` earlier: cov(z(t), z(t − τ)) = [e^{Fτ} Σ]₀₀.
@@ -141,7 +156,7 @@ def _quarter_run(seed, duration=40.0, rate=100.0, speed=12.0, noise=0.05, road_c
     white noise on its three channels: `(ts, road, measured)`."""
     rng = np.random.default_rng(seed)
     ts = np.arange(int(duration * rate) + 1) / rate
-    edges = np.geomspace(BAND[0], BAND[1], 2001)
+    edges = np.geomspace(*EDGED_BAND, 2001)
     n = np.sqrt(edges[:-1] * edges[1:])
     amplitude = np.sqrt(2 * bgjax.iso8608_roughness(road_class) * (n / N0) ** -2
                         * np.diff(edges))  # fmt: skip

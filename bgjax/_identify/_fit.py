@@ -260,7 +260,7 @@ def fit(
     n_starts: int = 1,
     spread: float = 0.4,
     key: jax.Array | None = None,
-    max_steps: int = 100,
+    max_steps: int | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     identifiability_threshold: float = 1e-6,
@@ -302,7 +302,9 @@ def fit(
     - `starts`, `n_starts`, `spread`, `key`: multi-start. Explicit start values (mappings
       path → value), or `n_starts` random starts at `p·exp(U(−spread, spread))` around the
       model's values; all starts are solved at once with `vmap` and the best one is kept.
-    - `max_steps`, `rtol`, `atol`: the solver's limits and tolerances.
+    - `max_steps`, `rtol`, `atol`: the solver's limits and tolerances (`max_steps` default:
+      100 for the least-squares fits, 400 for the quasi-Newton likelihood fit of runs without
+      a road, which takes more, cheaper steps).
     - `identifiability_threshold`: relative singular value of the log-parameter Jacobian below
       which a direction counts as not identifiable.
     - `simulate_options`: passed to [`bgjax.simulate`][] (e.g. `method="diffrax"`).
@@ -318,6 +320,7 @@ def fit(
         return _fit_without_road(model, runs, free, initial_state, warmup, weights, band,
                                  road_band, covariance, solver, starts, n_starts, max_steps,
                                  rtol, progress)  # fmt: skip
+    max_steps = 100 if max_steps is None else max_steps
     if road_band is not None:
         raise ValueError(
             "road_band is the latent road's band of runs without a road; these runs have "
@@ -582,6 +585,7 @@ def _fit_without_road(
             "stationary prior, the intervals from the observed information)"
         )
     options = {} if road_band is None else {"road_band": road_band}
+    max_steps = 400 if max_steps is None else max_steps
     fields = fit_without_road(model, runs, free=free, warmup=warmup, max_steps=max_steps,
                               rtol=rtol, progress=progress, **options)  # fmt: skip
     return FitResult(**fields, state_names=_state_names(model))

@@ -61,6 +61,9 @@ BAND = (ISO8608_MIN_SPATIAL_FREQUENCY, None)
 
 _START_ROUGHNESS = ISO8608_ROUGHNESS["C"]
 _MAX_ROAD_STATES = 400
+# Doublings of the Riccati solver: at least this many (enough where the closed loop's slowest
+# mode has ρ ≤ 1 − 2e-3), more in steps of ten, so that runs alike share compiled programs.
+_MIN_DOUBLINGS = 20
 _Z95 = 1.959963984540054
 # The filter's start-up is left out until its effect on a standardised innovation is below
 # this (a start one standard deviation off).
@@ -212,47 +215,82 @@ class RoadFreeProblem(eqx.Module):
 
 
 @eqx.filter_jit
-def _mean_nll(theta, problem: RoadFreeProblem):
-    return problem.negative_log_likelihood(theta) / problem.n_values
-
-
-@eqx.filter_jit
 def _filters(theta, problem: RoadFreeProblem):
     return problem.filters(theta)
 
 
 @eqx.filter_jit
+def _values_and_gradients(thetas, problem: RoadFreeProblem):
+    """The negative log-likelihood and its gradient at each row of `thetas`. The fit calls it
+    with a fixed number of rows (the point and its `2n` central-difference neighbours), so
+    the start's check, the preconditioner and the observed information share one program."""
+    return jax.vmap(jax.value_and_grad(problem.negative_log_likelihood))(thetas)
+
+
 def _hessian(theta, problem: RoadFreeProblem):
-    return jax.hessian(problem.negative_log_likelihood)(theta)
+    """`(f(θ), ∇f(θ), ∇²f(θ))`, the Hessian by central differences of the exact gradient:
+    step `h = 1e-4` per coordinate (θ holds logarithms, so a relative step of 1e-4), error
+    `O(h²)` ≈ 1e-8 of its entries, against the cost of compiling forward-over-reverse
+    derivatives of the whole filter (several times the gradient's program)."""
+    theta = np.asarray(theta)
+    n = theta.size
+    h = 1e-4
+    points = np.concatenate([theta[None], theta + h * np.eye(n), theta - h * np.eye(n)])
+    values, grads = (np.asarray(x) for x in _values_and_gradients(jnp.asarray(points), problem))
+    hessian = (grads[1 : n + 1] - grads[n + 1 :]) / (2 * h)
+    return values[0], grads[0], 0.5 * (hessian + hessian.T)
+
+
+def _preconditioner(hessian) -> np.ndarray:
+    """`T` with `Tᵀ |H| T = I` (`|H|`: the eigenvalues' magnitudes, floored at 1e-10 of the
+    largest): BFGS in `u`, `θ = θ0 + T u`, starts from the identity as its inverse Hessian,
+    so in these coordinates it starts close to Newton's step instead of a gradient step on
+    parameters whose curvatures differ by orders of magnitude."""
+    lam, vectors = np.linalg.eigh(hessian)
+    magnitude = np.maximum(np.abs(lam), 1e-10 * np.max(np.abs(lam)))
+    return vectors / np.sqrt(magnitude)[None, :]
+
+
+class _Preconditioned(eqx.Module):
+    """The minimiser's objective in preconditioned coordinates: the mean negative
+    log-likelihood per measured value at `θ = origin + transform @ u`."""
+
+    problem: RoadFreeProblem
+    origin: jax.Array
+    transform: jax.Array
+
+    def theta(self, u):
+        return self.origin + self.transform @ u
+
+    def __call__(self, u, args):
+        mean = self.problem.negative_log_likelihood(self.theta(u)) / self.problem.n_values
+        return mean, None
 
 
 _OPTIONS, _TAGS = {}, frozenset()
 
 
-def _fn(problem):
-    return lambda theta, args: (_mean_nll(theta, problem), None)
+@eqx.filter_jit
+def _init(solver, fn: _Preconditioned, u):
+    f_struct, aux_struct = jax.eval_shape(lambda: fn(u, None))
+    return solver.init(fn, u, None, _OPTIONS, f_struct, aux_struct, _TAGS)
 
 
 @eqx.filter_jit
-def _init(solver, problem, theta):
-    fn = _fn(problem)
-    f_struct, aux_struct = jax.eval_shape(lambda: fn(theta, None))
-    return solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
+def _step(solver, fn: _Preconditioned, u, state):
+    u, state, _ = solver.step(fn, u, None, _OPTIONS, state, _TAGS)
+    done, result = solver.terminate(fn, u, None, _OPTIONS, state, _TAGS)
+    # The loss at the last accepted point, which the step has evaluated already.
+    return u, state, done, result == optx.RESULTS.successful, state.f_info.f
 
 
 @eqx.filter_jit
-def _step(solver, problem, theta, state):
-    fn = _fn(problem)
-    theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
-    done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
-    return theta, state, done, result == optx.RESULTS.successful, _mean_nll(theta, problem)
-
-
-@eqx.filter_jit
-def _smoothed(theta, problem: RoadFreeProblem):
-    """Per run: smoothed states, steady smoothed covariance, standardised innovations."""
+def _smoothed(filters, problem: RoadFreeProblem):
+    """Per run, from its `(system, steady filter)`: the smoothed road under each wheel, its
+    standard deviation, the smoothed vehicle states, the standardised innovations and the
+    one-step predictions."""
     out = []
-    for (system, kf), y in zip(problem.filters(theta), problem.measured):
+    for (system, kf), y in zip(filters, problem.measured):
         smoothed = steady_smoother(kf, y, problem.n_doublings)
         _, standardised = steady_log_likelihood(kf, y)
         road = smoothed.states @ system.wheel_road.T
@@ -359,7 +397,7 @@ def fit_without_road(
     theta0 = jnp.zeros(space.size + len(runs) + len(noise_names))
     # The start's filters fix the warm-up and the number of doublings (enough for the
     # slowest closed-loop mode, with margin: each doubling squares the remaining error).
-    probe = build(30, [0] * len(runs))
+    probe = build(_MIN_DOUBLINGS, [0] * len(runs))
     warmups = [warmup] * len(runs) if not isinstance(warmup, Sequence) else list(warmup)
     if len(warmups) != len(runs):
         raise ValueError(f"warmup needs one value per run ({len(runs)}), got {len(warmups)}")
@@ -380,17 +418,20 @@ def fit_without_road(
     # ρ^(2·2^j) ≤ e^-60: 2^j ≥ 30/(-ln ρ); three doublings more as margin. Rounded up to a
     # multiple of ten (a static size), so that runs alike reuse one compiled program.
     needed = math.log2(30.0 / max(-math.log(min(radius, 1 - 1e-12)), 1e-12)) + 3
-    problem = build(int(min(max(10 * math.ceil(needed / 10), 20), 40)), skips)
+    problem = build(int(min(max(10 * math.ceil(needed / 10), _MIN_DOUBLINGS), 40)), skips)
 
-    solver = optx.BFGS(rtol=rtol, atol=atol)
-    theta = theta0
-    state = _init(solver, problem, theta)
-    history = [float(_mean_nll(theta, problem))]
-    if not np.isfinite(history[0]):
+    value0, _, hessian0 = _hessian(theta0, problem)
+    if not np.isfinite(value0) or not np.all(np.isfinite(hessian0)):
         raise ValueError("the likelihood is not finite at the start values")
+    fn = _Preconditioned(problem, theta0, jnp.asarray(
+        _preconditioner(hessian0 / float(problem.n_values))))  # fmt: skip
+    solver = optx.BFGS(rtol=rtol, atol=atol)
+    u = jnp.zeros_like(theta0)
+    state = _init(solver, fn, u)
+    history = [float(value0) / float(problem.n_values)]
     reason, converged, n = "maximum number of steps reached", False, 0
     for n in range(1, max_steps + 1):
-        theta, state, done, ok, loss = _step(solver, problem, theta, state)
+        u, state, done, ok, loss = _step(solver, fn, u, state)
         history.append(float(loss))
         if progress is not None:
             progress(n, float(loss))
@@ -401,9 +442,9 @@ def fit_without_road(
             converged = bool(ok)
             reason = "converged (relative and absolute tolerances met)" if converged else "failed"
             break
+    theta = fn.theta(u)
 
-    hessian = np.asarray(_hessian(theta, problem))
-    hessian = 0.5 * (hessian + hessian.T)
+    _, _, hessian = _hessian(theta, problem)
     eigenvalues = np.linalg.eigvalsh(hessian)
     cov_theta = np.linalg.pinv(hessian)
     n_v = space.size
@@ -432,7 +473,7 @@ def fit_without_road(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_p / np.outer(std, std)
 
-    smoothed = _smoothed(theta, problem)
+    smoothed = _smoothed(_filters(theta, problem), problem)
     estimates, white, x0s, fitted = [], [], [], []
     for i, (run, (road, road_std, states, standardised, prediction)) in enumerate(
         zip(runs, smoothed)
