@@ -2,8 +2,9 @@
 class and the road itself from ride data alone?
 
 Synthetic 7-DOF runs from a generator written here with numpy and scipy only
-(`experiments/_reference.py`: Newton–Euler matrices, an ISO 8608 road as a sum of cosines
-between 0.011 and 2.83 cycles/m, `scipy.signal.lsim`), never `bgjax.simulate`: class C at
+(`experiments/_reference.py`: Newton–Euler matrices, an ISO 8608 road sampled exactly under
+each wheel, its slope white above 0.011 cycles/m as ISO 8608's waviness 2 says,
+`scipy.signal.lsim` with the road linear between samples), never `bgjax.simulate`: class C at
 15 m/s, 30 s at 200 Hz, the car meeting the road at rest (state zero, the road starting
 1–2 cm up), 5 % white noise (of each channel's standard deviation) on the heave, roll and
 pitch accelerations, the four suspension deflections and the four wheel accelerations. Each
@@ -46,6 +47,7 @@ from experiments._common import (
     write_outputs,
 )
 from experiments._reference import (
+    ISO8608_ROUGHNESS,
     REFERENCE_CAR,
     full_car_state_space,
     iso8608_markov_track,
@@ -181,20 +183,20 @@ def band_rms(x: np.ndarray, spacing: float, band=BAND) -> np.ndarray:
 
 
 def study(seeds, *, duration: float, rate: float, with_road: bool = True, progress=None,
-          free=("k_s", "b_s"), max_steps: int = 200):  # fmt: skip
+          free=("k_s", "b_s"), road_kind: str = "white_slope", road_band=None):  # fmt: skip
     """Fit every seed both ways; per route arrays of estimates, stds and timings, plus the
     road-free fits' road classes and road errors."""
     import bgjax
 
     out = {"free": [], "given": []}
+    options = {} if road_band is None else {"road_band": road_band}
     # Times from the second run on: the first compiles the programs the others reuse.
     for seed in seeds:
-        ts, road, measured = make_run(seed, duration=duration, rate=rate)
+        ts, road, measured = make_run(seed, duration=duration, rate=rate, road_kind=road_kind)
         start = start_car(seed)
         t = time.perf_counter()
-        res = bgjax.fit(
-            start, road_free_run(ts, measured, f"run{seed}"), free=list(free), max_steps=max_steps
-        )
+        res = bgjax.fit(start, road_free_run(ts, measured, f"run{seed}"), free=list(free),
+                        **options)  # fmt: skip
         seconds = time.perf_counter() - t
         est = res.road_estimates[0]
         out.setdefault("first_estimate", est)
@@ -211,13 +213,46 @@ def study(seeds, *, duration: float, rate: float, with_road: bool = True, progre
         if with_road:
             t = time.perf_counter()
             given = bgjax.fit(start, measured_road_run(ts, road, measured, f"run{seed}"),
-                              free=list(free), max_steps=max_steps)  # fmt: skip
+                              free=list(free))  # fmt: skip
             out["given"].append({"estimate": given.estimate, "std": given.std,
                                  "converged": given.converged,
                                  "seconds": time.perf_counter() - t})  # fmt: skip
         if progress is not None:
             progress(seed, out)
     return out
+
+
+def per_iteration_ratio(seed: int, *, duration: float, rate: float, rounds: int = 5) -> dict:
+    """Seconds per iteration of the two routes on the same run, in alternating rounds (each
+    fit compiled already): a road-free iteration is one likelihood and its gradient (BFGS),
+    a measured-road one a residual and its Jacobian (Levenberg–Marquardt). Per fit, the time
+    between its first and last progress calls over the iterations between them."""
+    import statistics
+
+    import bgjax
+
+    ts, road, measured = make_run(seed, duration=duration, rate=rate)
+    start = start_car(seed)
+    runs = {"free": road_free_run(ts, measured, "run"),
+            "given": measured_road_run(ts, road, measured, "run")}  # fmt: skip
+
+    def per_iteration(route):
+        steps = []
+        bgjax.fit(start, runs[route], free=["k_s", "b_s"],
+                  progress=lambda n, loss: steps.append(time.perf_counter()))  # fmt: skip
+        return (steps[-1] - steps[0]) / max(len(steps) - 1, 1)
+
+    per_iteration("free"), per_iteration("given")  # compile
+    free, given, ratios = [], [], []
+    for i in range(rounds):
+        order = ("free", "given") if i % 2 == 0 else ("given", "free")
+        times = {route: per_iteration(route) for route in order}
+        free.append(times["free"])
+        given.append(times["given"])
+        ratios.append(times["free"] / times["given"])
+    return {"rounds": rounds, "road_free_s": statistics.median(free),
+            "road_given_s": statistics.median(given), "ratio": statistics.median(ratios),
+            "ratio_min": min(ratios), "ratio_max": max(ratios)}  # fmt: skip
 
 
 def summarise(rows: list) -> dict:
@@ -299,10 +334,22 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         results["files"] = [str(n) for n in names[:2]]
         return results
     n_runs, duration, rate = 30, 30.0, 200.0
-    options = {}
+    n_misspecified = 5
     t = time.perf_counter()
     with quick_compilation(quick):
-        fits = study(range(n_runs), duration=duration, rate=rate, **options)
+        fits = study(range(n_runs), duration=duration, rate=rate)
+        iteration = per_iteration_ratio(0, duration=duration, rate=rate)
+        # The same car on roads synthesised in ISO 8608's band only (no content above 2.83
+        # cycles/m, which 200 Hz at 15 m/s resolves up to 6.67): the default road model, and
+        # the model given that upper edge.
+        seeds = range(100, 100 + n_misspecified)
+        band_limited = {
+            "default model": study(seeds, duration=duration, rate=rate, with_road=False,
+                                   road_kind="band_limited"),
+            "road_band=(0.011, 2.83)": study(seeds, duration=duration, rate=rate,
+                                             with_road=False, road_kind="band_limited",
+                                             road_band=(0.011, 2.83)),
+        }  # fmt: skip
     seconds = time.perf_counter() - t
     free, given = summarise(fits["free"]), summarise(fits["given"])
     classes = [r["road_class"] for r in fits["free"]]
@@ -323,7 +370,13 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
                              "max": float(road_error.max()),
                              "true_road_rms_median": float(np.median(road_rms)),
                              "band_cycles_per_m": list(BAND)},
-        "fit_time_ratio": fit_ratio, "targets": targets,
+        "fit_time_ratio": fit_ratio, "per_iteration": iteration, "targets": targets,
+        "band_limited_roads": {
+            name: {**summarise(f["free"]),
+                   "roughness_over_truth": [r["roughness"] / ISO8608_ROUGHNESS[ROAD_CLASS]
+                                            for r in f["free"]],
+                   "road_classes": [r["road_class"] for r in f["free"]]}
+            for name, f in band_limited.items()},
     }  # fmt: skip
     lines = [
         f"# Identification without a measured road ({'quick' if quick else 'full'}: {n_runs} "
@@ -350,9 +403,26 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         f"{1e3 * np.median(road_error):.2f} mm, max {1e3 * road_error.max():.2f} mm (true "
         f"road's RMS in the band: median {1e3 * np.median(road_rms):.2f} mm)",
         f"- time per fit: road-free {free['median_seconds']:.2f} s, road given "
-        f"{given['median_seconds']:.2f} s (median): {fit_ratio:.2f}×",
+        f"{given['median_seconds']:.2f} s (median from the second run on): {fit_ratio:.2f}×",
+        f"- per iteration (likelihood + gradient against residual + Jacobian, "
+        f"{iteration['rounds']} alternating rounds on run 0): {1e3 * iteration['road_free_s']:.1f}"
+        f" ms against {1e3 * iteration['road_given_s']:.1f} ms, {iteration['ratio']:.2f}× "
+        f"(rounds {iteration['ratio_min']:.2f}–{iteration['ratio_max']:.2f})",
         "",
+        f"Roads synthesised in ISO 8608's band only (0.011–2.83 cycles/m, {n_misspecified} "
+        "runs, road-free fits; no targets):",
+        "",
+        "| road model | max error | median | coverage | G_d / truth | classes |",
+        "|---|---:|---:|---:|---:|---|",
     ]
+    for name, r in results["band_limited_roads"].items():
+        ratio = np.array(r["roughness_over_truth"])
+        lines.append(
+            f"| {name} | {100 * r['max_error']:.2f} % | {100 * r['median_error']:.2f} % | "
+            f"{100 * r['coverage']:.0f} % | {ratio.min():.2f}–{ratio.max():.2f} | "
+            f"{''.join(r['road_classes'])} |"
+        )
+    lines.append("")
     lines += [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in targets.items()] + [""]
     table = "\n".join(lines)
     ts, road, _ = make_run(0, duration=duration, rate=rate)

@@ -157,9 +157,19 @@ def _head_model(rate, speed, band, dtype):
 
 
 def _discretised(f, l_, tau):
-    """`(Φ, Q)` of `ṡ = F s + L ξ` over `tau`, exactly (Van Loan: `expm` of the block
-    `[[−F, L Lᵀ], [0, Fᵀ]] τ` holds `Φ⁻¹ Q` top right and `Φᵀ` bottom right)."""
+    """`(Φ, Q)` of `ṡ = F s + L ξ` over `tau`, exactly. A scalar head (an Ornstein–Uhlenbeck
+    height, `F = −a`) in closed form, `Φ = e^{−aτ}`, `Q = L² (1 − e^{−2aτ})/(2a)` (`L² τ` at
+    `a = 0`); otherwise by Van Loan's method (`expm` of the block `[[−F, L Lᵀ], [0, Fᵀ]] τ`
+    holds `Φ⁻¹ Q` top right and `Φᵀ` bottom right)."""
     m = f.shape[0]
+    if m == 1:
+        a = -f[0, 0]
+        decay = jnp.exp(-a * tau)
+        # (1 − e^{−2aτ})/(2a) without cancellation for small aτ: τ·(−expm1(−2aτ))/(2aτ).
+        x = 2.0 * a * tau
+        safe = jnp.where(x > 1e-12, x, 1.0)
+        share = jnp.where(x > 1e-12, -jnp.expm1(-safe) / safe, 1.0 - 0.5 * x)
+        return decay.reshape(1, 1), (l_[0, 0] ** 2 * tau * share).reshape(1, 1)
     block = jnp.block([[-f, l_ @ l_.T], [jnp.zeros_like(f), f.T]]) * tau
     e = jax.scipy.linalg.expm(block)
     phi = e[m:, m:].T
@@ -245,14 +255,13 @@ class _RoadTracks(eqx.Module):
         offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
         n_rho = int(sum(lengths))
         n_e = sum(m * (2 if frac else 1) for _, frac in layout)
-        phi = jnp.zeros((n_rho, n_rho), dtype)
-        g = jnp.zeros((n_rho, n_e), dtype)
-        q = jnp.zeros((n_e, n_e), dtype)
+        # The constant structure (the registers' shifts, the selectors) in numpy, so that
+        # the traced program holds only the heads' blocks, which depend on the parameters.
+        shift = np.zeros((n_rho, n_rho))
+        g_const = np.zeros((n_rho, n_e))
         level = np.zeros((n_rho, self.n_tracks))
         rate = jnp.broadcast_to(rate, (self.n_tracks,))
-        first = np.zeros((1, m))
-        first[0, 0] = 1.0
-        first = jnp.asarray(first, dtype)
+        blocks = []  # (rows, columns, value) of Φ_r, G_r and Q that depend on the parameters
         e = 0
         for t, (start, (n_reg, frac)) in enumerate(zip(offsets, layout)):
             level[start, t] = 1.0
@@ -261,35 +270,37 @@ class _RoadTracks(eqx.Module):
             reg = start + m  # the register's first entry
             f, l_ = _head_model(rate[t], speed, self.band, dtype)
             for i in range(1, n_reg):  # the register shifts
-                phi = phi.at[reg + i, reg + i - 1].set(1.0)
+                shift[reg + i, reg + i - 1] = 1.0
             if frac:
                 # Sub-steps (1 − f) h to the point s − fΔ (the register's newest entry),
                 # then f h on to the head's next sample.
                 phi1, q1 = _discretised(f, l_, (1.0 - frac) * dt)
                 phi2, q2 = _discretised(f, l_, frac * dt)
-                phi = phi.at[head, head].set(phi2 @ phi1).at[reg, head].set((first @ phi1)[0])
-                g = (
-                    g.at[head, e : e + m]
-                    .set(phi2)
-                    .at[head, e + m : e + 2 * m]
-                    .set(jnp.eye(m, dtype=dtype))
-                )
-                g = g.at[reg, e : e + m].set(first[0])
-                q = (
-                    q.at[e : e + m, e : e + m]
-                    .set(q1)
-                    .at[e + m : e + 2 * m, e + m : e + 2 * m]
-                    .set(q2)
-                )
+                blocks += [("phi", head, head, phi2 @ phi1), ("phi", slice(reg, reg + 1), head,
+                            phi1[:1]), ("g", head, slice(e, e + m), phi2),
+                           ("q", slice(e, e + m), slice(e, e + m), q1),
+                           ("q", slice(e + m, e + 2 * m), slice(e + m, e + 2 * m), q2)]  # fmt: skip
+                g_const[head, e + m : e + 2 * m] = np.eye(m)
+                g_const[reg, e] = 1.0
                 e += 2 * m
             else:
                 phi1, q1 = _discretised(f, l_, dt)
-                phi = phi.at[head, head].set(phi1)
+                blocks += [("phi", head, head, phi1),
+                           ("q", slice(e, e + m), slice(e, e + m), q1)]  # fmt: skip
                 if n_reg:
-                    phi = phi.at[reg, start].set(1.0)
-                g = g.at[head, e : e + m].set(jnp.eye(m, dtype=dtype))
-                q = q.at[e : e + m, e : e + m].set(q1)
+                    shift[reg, start] = 1.0
+                g_const[head, e : e + m] = np.eye(m)
                 e += m
+        phi = jnp.asarray(shift, dtype)
+        g = jnp.asarray(g_const, dtype)
+        q = jnp.zeros((n_e, n_e), dtype)
+        for name, rows, cols, value in blocks:
+            if name == "phi":
+                phi = phi.at[rows, cols].set(value)
+            elif name == "g":
+                g = g.at[rows, cols].set(value)
+            else:
+                q = q.at[rows, cols].set(value)
         wheel = np.zeros((len(self.track_of_wheel), n_rho))
         for i, (t, delay) in enumerate(zip(self.track_of_wheel, self.delay_of_wheel)):
             whole, frac = self._split(delay)
