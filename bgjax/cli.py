@@ -505,7 +505,9 @@ def fit_command(args: argparse.Namespace) -> int:
         where = f"--start {args.start}" if args.start else "the start values"
         raise _UsageError(f"{where}: {error}") from None
     bgjax.ParameterSpace(model, free_spec)  # bounds, repeats and start values, as the fit does
-    bar = tqdm(total=args.max_steps, desc="fit", unit="it", leave=False)
+    road_free = all(not r.has_road for r in runs)
+    max_steps = args.max_steps or (400 if road_free else 100)
+    bar = tqdm(total=max_steps, desc="fit", unit="it", leave=False)
 
     def progress(step, loss):
         bar.update(1)
@@ -519,7 +521,7 @@ def fit_command(args: argparse.Namespace) -> int:
                 runs,
                 free=free_spec,
                 initial_state=args.initial_state,
-                max_steps=args.max_steps,
+                max_steps=max_steps,
                 n_starts=args.starts,
                 progress=progress,
             )
@@ -817,7 +819,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", default="bgjax-fit", help="output folder (default: bgjax-fit)")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
-    p.add_argument("--max-steps", type=int, default=100)
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="iteration limit (default: 100; 400 for runs without a road, whose "
+        "quasi-Newton fit takes more, cheaper steps)",
+    )
     p.add_argument("--starts", type=int, default=1, help="number of random starts")
     p.set_defaults(func=fit_command)
     p = sub.add_parser(

@@ -263,3 +263,38 @@ def test_road_class_letters_follow_the_iso_bands():
     assert road_class_of(256e-6) == "C"
     assert road_class_of(256e-6 * 1.9) == "C" and road_class_of(256e-6 * 2.1) == "D"
     assert road_class_of(1e-9) == "A" and road_class_of(1.0) == "H"
+
+
+def test_cli_fits_a_road_free_file_and_reports_the_estimated_road(quarter_fits, tmp_path):
+    """`bgjax fit DATA` on a file without road columns: the same run as the fixture (so the
+    compiled programs are reused), from a vehicle file; the report says the road was
+    estimated, shows it and writes it beside the noise levels."""
+    import json
+
+    from bgjax.cli import main
+
+    ts, road, measured = _quarter_run(1, duration=30.0, rate=50.0)
+    data = tmp_path / "ride.csv"
+    bgjax.save_ride_data(data, _road_free(ts, measured, name="q1"))
+    car = tmp_path / "car.json"
+    bgjax.save_vehicle(car, bgjax.QuarterCar(**{**QUARTER, "k_s": 26000.0, "b_s": 1100.0}))
+    out = tmp_path / "report"
+    assert main(["fit", str(data), "--model", "quarter-car", "--vehicle", str(car),
+                 "--out", str(out)]) == 0  # fmt: skip
+    table = (out / "table.txt").read_text()
+    assert "road (estimated, not measured): ISO 8608 class C" in table
+    assert "likelihood: sprung_acceleration, suspension_deflection, unsprung_acceleration" in table
+    assert "observed information" in table and "each over its RMS" not in table
+    record = json.loads((out / "result.json").read_text())
+    (estimate,) = record["road_estimates"]
+    assert estimate["road_class"] == "C" and set(record["noise_std"]) == set(QC_CHANNELS)
+    # The road file: time, then each wheel's road and its standard deviation; the road the
+    # fit found (its short waves close to the truth, as in the fixture's check).
+    rows = np.loadtxt(out / estimate["file"], delimiter=",", skiprows=1)
+    header = (out / estimate["file"]).read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and header[2] == header[1] + "_std" and rows.shape == (ts.size, 3)
+    np.testing.assert_allclose(rows[:, 0], ts, atol=1e-9)
+    spacing = 12.0 / 50.0
+    assert _band(rows[:, 1] - road, spacing) < 0.2 * _band(road - road.mean(), spacing)
+    assert np.all(rows[:, 2] > 0)
+    assert (out / f"road_{estimate['run']}.png").stat().st_size > 0

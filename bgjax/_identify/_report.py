@@ -65,7 +65,16 @@ def format_table(result, units: dict, truth: dict | None = None) -> str:
             if result.band is None
             else (f", residual spectrum in {result.band[0]:g}–{result.band[1]:g} Hz")
         )
-        lines.append(f"  loss: {weights}; {window}{band}")
+        if result.road == "estimated":
+            noise = ", ".join(
+                f"{c} {result.noise_std[c]['std']:.3g}" for c in channels if c in result.noise_std
+            )
+            lines.append(
+                f"  likelihood: {', '.join(channels)}, each with its own white-noise level, "
+                f"estimated (std: {noise}); {window}"
+            )
+        else:
+            lines.append(f"  loss: {weights}; {window}{band}")
         x0 = result.initial_states[i]
         method = result.initial_state_method[i]
         if x0 is None:
@@ -230,16 +239,25 @@ def _plots(folder: Path, result, runs, simulated):
         fig.savefig(folder / f"{run.name}_residual_spectrum.png", dpi=110)
         plt.close(fig)
 
+    if result.road == "estimated":
+        for name, e in zip(result.run_names, result.road_estimates):
+            _road_plot(folder, name, e, plt)
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.semilogy(np.arange(len(result.history)), result.history, marker="o", ms=3)
+    if result.road == "estimated":  # a mean negative log-likelihood can be negative
+        ax.plot(np.arange(len(result.history)), result.history, marker="o", ms=3)
+        ax.set_ylabel("negative log-likelihood per value")
+    else:
+        ax.semilogy(np.arange(len(result.history)), result.history, marker="o", ms=3)
+        ax.set_ylabel("loss ½‖r‖²")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("loss ½‖r‖²")
     ax.set_title(f"convergence: {result.reason}", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(folder / "convergence.png", dpi=110)
     plt.close(fig)
 
+
+_Z95 = 1.959963984540054
 
 # The readable windows of the channels plot: a record at 200 Hz over 20 s is a solid band at
 # page width; a few seconds show each oscillation.
@@ -257,6 +275,40 @@ def _windows(t: np.ndarray) -> list[tuple[str, int, int]]:
         mid = n // 2 - width // 2
         out += [("start", 0, width), ("middle", mid, mid + width)]
     return out
+
+
+def _road_plot(folder: Path, name: str, e, plt) -> None:
+    """The estimated road under each wheel with its 95 % band, over the whole record and in
+    the readable windows."""
+    t = np.asarray(e.ts)
+    windows = _windows(t)
+    n = len(e.wheel_names)
+    fig, axes = plt.subplots(n, len(windows), figsize=(5.2 * len(windows), 2.2 * n),
+                             squeeze=False, sharex="col")  # fmt: skip
+    for i, wheel in enumerate(e.wheel_names):
+        for col, (title, lo, hi) in enumerate(windows):
+            ax = axes[i, col]
+            ts, road, band = t[lo:hi], 1e3 * e.road[lo:hi, i], 1e3 * _Z95 * e.road_std[lo:hi, i]
+            ax.fill_between(ts, road - band, road + band, color="C0", alpha=0.25, lw=0,
+                            label="95 % band")  # fmt: skip
+            ax.plot(ts, road, lw=0.8, color="C0", label="estimated road")
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            if i == 0:
+                ax.set_title(title, fontsize=9)
+            if col == 0:
+                ax.set_ylabel(f"{wheel}\n[mm]", fontsize=7)
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    for col in range(len(windows)):
+        axes[-1, col].set_xlabel("time [s]")
+    fig.suptitle(
+        f"{name}: road estimated from the ride data (not measured), relative to its mean; "
+        f"ISO 8608 class {e.road_class}",
+        fontsize=9,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.savefig(folder / f"road_{name}.png", dpi=100)
+    plt.close(fig)
 
 
 def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
