@@ -311,6 +311,12 @@ def _plot(rows: list, ts, road, est):
     return figure_png(fig)
 
 
+def _report_progress(seed, out) -> None:
+    row = out["free"][-1]
+    print(f"run {seed}: road-free fit {row['seconds']:.1f} s, class {row['road_class']}",
+          file=sys.stderr, flush=True)  # fmt: skip
+
+
 def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run the study and write `identification_without_road.json`, `.md` and `.png`."""
@@ -337,7 +343,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     n_misspecified = 5
     t = time.perf_counter()
     with quick_compilation(quick):
-        fits = study(range(n_runs), duration=duration, rate=rate)
+        fits = study(range(n_runs), duration=duration, rate=rate, progress=_report_progress)
         iteration = per_iteration_ratio(0, duration=duration, rate=rate)
         # The same car on roads synthesised in ISO 8608's band only (no content above 2.83
         # cycles/m, which 200 Hz at 15 m/s resolves up to 6.67): the default road model, and

@@ -189,46 +189,7 @@ def _road_free(ts, measured, speed=12.0, channels=QC_CHANNELS, name="run"):
                          speed=speed)  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def quarter_fits():
-    start = bgjax.QuarterCar(**{**QUARTER, "k_s": 26000.0, "b_s": 1100.0})
-    out = []
-    for seed in (1,):
-        ts, road, measured = _quarter_run(seed, duration=30.0, rate=50.0)
-        out.append((bgjax.fit(start, _road_free(ts, measured, name=f"q{seed}"),
-                              free=["k_s", "b_s"]), ts, road))  # fmt: skip
-    return out
-
-
-def test_road_free_quarter_car_recovers_suspension_road_class_and_road(quarter_fits):
-    truth = np.array([QUARTER["k_s"], QUARTER["b_s"]])
-    for res, ts, road in quarter_fits:
-        assert res.converged and res.road == "estimated"
-        assert res.covariance_method == "observed information"
-        np.testing.assert_array_less(np.abs(res.estimate / truth - 1), 0.03)
-        # The intervals are honest here: within four standard errors.
-        np.testing.assert_array_less(np.abs(res.estimate - truth) / res.std, 4.0)
-        est = res.road_estimates[0]
-        assert est.road_class == "C"
-        assert est.roughness_lower < est.roughness < est.roughness_upper
-        assert est.road.shape == (ts.size, 1) and np.all(est.road_std > 0)
-        # The smoothed road's short waves: a 1–10 m band (most of the ride's excitation).
-        spacing = 12.0 / 50.0
-        err = _band(est.road[:, 0] - road, spacing) / _band(road - road.mean(), spacing)
-        assert err < 0.2
-        assert np.all(np.isfinite(est.iri)) and est.iri[0] > 0
-        # Noise standard deviations: near the 5 % that was added.
-        assert set(res.noise_std) == set(QC_CHANNELS)
-
-
-def _band(x, spacing, band=(0.1, 1.0)):
-    spectrum = np.fft.rfft(x - x.mean())
-    n = np.fft.rfftfreq(x.size, spacing)
-    return np.sqrt(np.mean(np.fft.irfft(np.where((n >= band[0]) & (n <= band[1]), spectrum,
-                                                 0), n=x.size) ** 2))  # fmt: skip
-
-
-def test_road_free_fit_refuses_options_it_cannot_honour_and_mixed_runs(quarter_fits):
+def test_road_free_fit_refuses_options_it_cannot_honour_and_mixed_runs():
     ts, _, measured = _quarter_run(5, duration=5.0, rate=50.0)
     run = _road_free(ts, measured)
     car = bgjax.QuarterCar(**QUARTER)
@@ -265,36 +226,66 @@ def test_road_class_letters_follow_the_iso_bands():
     assert road_class_of(1e-9) == "A" and road_class_of(1.0) == "H"
 
 
-def test_cli_fits_a_road_free_file_and_reports_the_estimated_road(quarter_fits, tmp_path):
-    """`bgjax fit DATA` on a file without road columns: the same run as the fixture (so the
-    compiled programs are reused), from a vehicle file; the report says the road was
-    estimated, shows it and writes it beside the noise levels."""
+@pytest.fixture(scope="module")
+def full_car_report(tmp_path_factory):
+    """The experiment's study in small, through the command line: one 7-DOF run of 12 s at
+    100 Hz from its numpy/scipy generator (the exact ISO 8608 white-slope road under each
+    wheel, the rear wheels on the front track's road a wheelbase later), 5 % noise on eleven
+    channels, written as a ride-data file without road columns; `bgjax fit DATA` from a
+    vehicle file with `k_s`, `b_s` 20–40 % off."""
     import json
 
     from bgjax.cli import main
+    from experiments import identification_without_road as study
 
-    ts, road, measured = _quarter_run(1, duration=30.0, rate=50.0)
-    data = tmp_path / "ride.csv"
-    bgjax.save_ride_data(data, _road_free(ts, measured, name="q1"))
-    car = tmp_path / "car.json"
-    bgjax.save_vehicle(car, bgjax.QuarterCar(**{**QUARTER, "k_s": 26000.0, "b_s": 1100.0}))
-    out = tmp_path / "report"
-    assert main(["fit", str(data), "--model", "quarter-car", "--vehicle", str(car),
+    ts, road, measured = study.make_run(3, duration=12.0, rate=100.0)
+    folder = tmp_path_factory.mktemp("road_free_full_car")
+    data, car, out = folder / "ride.csv", folder / "car.json", folder / "report"
+    bgjax.save_ride_data(data, study.road_free_run(ts, measured, "run3"))
+    bgjax.save_vehicle(car, study.start_car(3))
+    assert main(["fit", str(data), "--model", "full-car", "--vehicle", str(car),
                  "--out", str(out)]) == 0  # fmt: skip
+    record = json.loads((out / "result.json").read_text())
+    return study, record, out, ts, road, measured
+
+
+def test_road_free_full_car_recovers_every_corner_and_the_road(full_car_report):
+    study, record, out, ts, road, measured = full_car_report
+    truth = study.truth_vector()
+    params = record["parameters"]
+    assert [p["name"] for p in params] == [f"{n}[{i}]" for n in ("k_s", "b_s") for i in range(4)]
+    estimate = np.array([p["estimate"] for p in params])
+    std = np.array([p["std"] for p in params])
+    assert record["converged"] and record["road"] == "estimated"
+    np.testing.assert_array_less(np.abs(estimate / truth - 1), 0.03)
+    np.testing.assert_array_less(np.abs(estimate - truth) / std, 4.0)
+    (road_record,) = record["road_estimates"]
+    assert road_record["road_class"] == "C"
+    assert road_record["roughness_lower95_m3"] < 256e-6 < road_record["roughness_upper95_m3"]
+    # The road file: time, then each wheel's road and its standard deviation, the rear wheels
+    # read from the delay line: short waves within a fifth of the true road's.
+    path = out / road_record["file"]
+    header = path.read_text().splitlines()[0].split(",")
+    assert header == ["time"] + [c for w in ("FL", "FR", "RL", "RR")
+                                 for c in (f"road_{w}", f"road_{w}_std")]  # fmt: skip
+    rows = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert rows.shape == (ts.size, 9) and np.all(rows[:, 2::2] > 0)
+    np.testing.assert_allclose(rows[:, 0], ts, atol=1e-9)
+    spacing = study.SPEED / 100.0
+    error = study.band_rms(rows[:, 1::2] - road, spacing)
+    np.testing.assert_array_less(error, 0.2 * study.band_rms(road, spacing))
+    # The noise levels found: the 5 % of each clean channel's spread that the generator added
+    # (the measured spread is sqrt(1 + 0.05²) times the clean one).
+    added = 0.05 * measured.std(axis=0) / math.sqrt(1 + 0.05**2)
+    found = np.array([record["noise_std"][c]["std"] for c in study.CHANNELS])
+    np.testing.assert_allclose(found, added, rtol=0.15)
+
+
+def test_cli_report_says_the_road_was_estimated_and_shows_it(full_car_report):
+    study, record, out, *_ = full_car_report
     table = (out / "table.txt").read_text()
     assert "road (estimated, not measured): ISO 8608 class C" in table
-    assert "likelihood: sprung_acceleration, suspension_deflection, unsprung_acceleration" in table
+    assert "likelihood: " + ", ".join(study.CHANNELS) in table
     assert "observed information" in table and "each over its RMS" not in table
-    record = json.loads((out / "result.json").read_text())
-    (estimate,) = record["road_estimates"]
-    assert estimate["road_class"] == "C" and set(record["noise_std"]) == set(QC_CHANNELS)
-    # The road file: time, then each wheel's road and its standard deviation; the road the
-    # fit found (its short waves close to the truth, as in the fixture's check).
-    rows = np.loadtxt(out / estimate["file"], delimiter=",", skiprows=1)
-    header = (out / estimate["file"]).read_text().splitlines()[0].split(",")
-    assert header[0] == "time" and header[2] == header[1] + "_std" and rows.shape == (ts.size, 3)
-    np.testing.assert_allclose(rows[:, 0], ts, atol=1e-9)
-    spacing = 12.0 / 50.0
-    assert _band(rows[:, 1] - road, spacing) < 0.2 * _band(road - road.mean(), spacing)
-    assert np.all(rows[:, 2] > 0)
-    assert (out / f"road_{estimate['run']}.png").stat().st_size > 0
+    assert set(record["noise_std"]) == set(study.CHANNELS)
+    assert (out / f"road_{record['road_estimates'][0]['run']}.png").stat().st_size > 0
