@@ -4,9 +4,15 @@ a warning or anything on stderr, with every figure rendering.
 
 Execution runs an in-memory copy of the `.py` notebook in a fresh kernel of this very
 interpreter (a kernelspec written for the test points at `sys.executable`), in a temporary
-working directory, with `MPLBACKEND=Agg`; nothing is written back to the repository.
+working directory, with matplotlib's inline backend (each figure rendered to a PNG output, as
+in Jupyter); nothing is written back to the repository. With `BGJAX_EXECUTED_NOTEBOOKS` set
+to a folder (`make test` and `make docs` set it to `build/notebooks`), each notebook that
+passes is also saved there with its outputs and its source's digest: the documentation site
+renders those copies (`docs/hooks/bgjax_docs.py` checks the digest), so a notebook runs once
+per suite.
 """
 
+import hashlib
 import json
 import os
 import sys
@@ -24,6 +30,10 @@ from jupyter_client.manager import AsyncKernelManager  # noqa: E402
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("[0-9][0-9]_*.py"))
 KERNEL_NAME = "bgjax-notebook-tests"
+#: Where passing notebooks are saved with their outputs, if set (relative: to the repository).
+EXECUTED_ENV = "BGJAX_EXECUTED_NOTEBOOKS"
+#: Figures render into the notebook as PNG outputs, as in Jupyter, and so on the site.
+BACKEND = "module://matplotlib_inline.backend_inline"
 #: Seconds any one cell may take (compiles dominate; generous for a busy 2-core machine).
 CELL_TIMEOUT = 300
 
@@ -34,14 +44,11 @@ import sys, warnings
 assert sys.prefix == {sys.prefix!r}, f"kernel runs {{sys.executable}}, not {sys.executable!r}"
 warnings.simplefilter("error")
 """
-# Run last: draw every figure the notebook left open (the Agg backend draws nothing until
-# asked), so a figure that cannot render fails the test, and report how many there were.
+# Run last: the inline backend renders a cell's figures when the cell ends; a figure still
+# open here was never shown, and would be missing from the page.
 EPILOGUE = """\
 import matplotlib.pyplot as plt
-numbers = plt.get_fignums()
-for number in numbers:
-    plt.figure(number).canvas.draw()
-print(f"figures rendered: {len(numbers)}")
+print(f"figures left open: {len(plt.get_fignums())}")
 """
 
 
@@ -112,7 +119,7 @@ def test_notebook_executes(source, kernel_specs, tmp_path):
         shutdown_kernel="immediate",
         resources={"metadata": {"path": str(tmp_path)}},  # the kernel's working directory
     )
-    env = dict(os.environ, MPLBACKEND="Agg", JAX_NUMPY_RANK_PROMOTION="raise",
+    env = dict(os.environ, MPLBACKEND=BACKEND, JAX_NUMPY_RANK_PROMOTION="raise",
                JAX_PLATFORMS="cpu")  # fmt: skip
     env.pop("JAX_ENABLE_X64", None)  # the notebook must switch float64 on itself
     before = {p.name: p.stat().st_mtime_ns for p in NOTEBOOK_DIR.iterdir()}
@@ -131,6 +138,42 @@ def test_notebook_executes(source, kernel_specs, tmp_path):
         if output.get("output_type") == "stream" and output.get("name") == "stderr"
     ]
     assert not stderr, f"{source.name} wrote to stderr: {stderr}"
+    # A figure that fails to render is a traceback in the cell's outputs, not a failed cell.
+    errors = [
+        (i, output.get("ename"))
+        for i, cell in enumerate(notebook.cells)
+        if cell.cell_type == "code"
+        for output in cell.outputs
+        if output.get("output_type") == "error"
+    ]
+    assert not errors, f"{source.name} shows errors: {errors}"
     printed = "".join(output.get("text", "") for output in notebook.cells[-1].outputs)
-    n_figures = int(printed.rsplit("figures rendered:", 1)[1])
-    assert n_figures >= 2, f"{source.name} draws {n_figures} figure(s); a notebook shows plots"
+    assert int(printed.rsplit("figures left open:", 1)[1]) == 0, (
+        f"{source.name} leaves figures open that it never shows (plt.show() draws them)"
+    )
+    n_figures = sum(
+        "image/png" in output.get("data", {})
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.outputs
+    )
+    assert n_figures >= 2, f"{source.name} shows {n_figures} figure(s); a notebook shows plots"
+
+    folder = os.environ.get(EXECUTED_ENV)
+    if folder:
+        _save_executed(notebook, source, Path(folder))
+
+
+def _save_executed(notebook, source, folder):
+    """The executed notebook as a reader sees it (without the test's first and last cells),
+    with the digest of the source it was executed from."""
+    if not folder.is_absolute():
+        folder = NOTEBOOK_DIR.parent / folder
+    folder.mkdir(parents=True, exist_ok=True)
+    notebook.cells = notebook.cells[1:-1]
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+    notebook.metadata["bgjax"] = {"source_sha256": digest}
+    target = folder / f"{source.stem}.ipynb"
+    partial = target.with_name(f".{target.name}.partial")
+    nbformat.write(notebook, partial)
+    partial.replace(target)  # whole or not at all

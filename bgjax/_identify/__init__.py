@@ -19,9 +19,11 @@ from ._parameters import (
     parameter_paths as parameter_paths,
     with_parameters as with_parameters,
 )
-from ._report import format_table as format_table, write_fit_report as write_fit_report
-from ._road_free_fit import RoadEstimateResult as RoadEstimateResult
 
-#: The fit report's table as text: `format_fit_table(result, units, truth=None)`; the public
-#: name of `format_table`, which is the name the fit report's own module keeps.
-format_fit_table = format_table
+# The fit report's table as text, under its public name (its own module calls it
+# `format_table`); an import, so that it is the function itself for the reference, too.
+from ._report import (
+    format_table as format_fit_table,  # noqa: F401 (re-exported by bgjax)
+    write_fit_report as write_fit_report,
+)
+from ._road_free_fit import RoadEstimateResult as RoadEstimateResult

@@ -65,6 +65,9 @@ RIDE_DATA_UNITS: dict[str, dict[str, float]] = {
     },
     "force": {"N": 1.0, "kN": 1e3},
 }
+"""The units a ride-data sidecar may give each kind of quantity, with the factor that takes a
+value to SI: `RIDE_DATA_UNITS[kind][unit]`. The first unit of each kind is the SI unit the
+loader converts to; the others are accepted aliases."""
 
 
 @dataclass(frozen=True)

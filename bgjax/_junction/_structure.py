@@ -31,8 +31,8 @@ from ._mechanism import power_residual
 
 __all__ = ["JunctionStructure", "PORT_KINDS"]
 
-#: Port kinds, in the order a ride model's structure lists them.
 PORT_KINDS = ("I", "Se", "C", "R", "Sf")
+"""Port kinds, in the order a ride model's structure lists them."""
 
 
 class JunctionStructure(eqx.Module):

@@ -4,8 +4,6 @@ from collections.abc import Sequence
 
 __all__ = ["JOINT_DOFS", "mobility"]
 
-#: Degrees of freedom each joint allows (seed Table 5). "telescopic" is the seed's
-#: "telescópica" (a cylindrical joint: slide plus turn about the same axis).
 JOINT_DOFS: dict[str, int] = {
     "revolute": 1,
     "prismatic": 1,
@@ -15,6 +13,8 @@ JOINT_DOFS: dict[str, int] = {
     "planar": 3,
     "spherical": 3,
 }
+"""Degrees of freedom each joint allows (seed Table 5). "telescopic" is the seed's
+"telescópica" (a cylindrical joint: slide plus turn about the same axis)."""
 
 # A joint in a planar mechanism can leave at most 2 of the 3 planar freedoms free
 # (e.g. a pin in a slot); a spatial joint at most 5 of 6.

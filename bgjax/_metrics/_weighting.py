@@ -64,6 +64,9 @@ ISO2631_WEIGHTINGS: MappingProxyType[str, tuple[float | None, ...]] = MappingPro
         "Wj": (0.4, 100.0, None, None, None, 3.75, 0.91, 5.32, 0.91, 1.0),
     }
 )
+"""The ISO 2631-1:1997 frequency weightings (Table A.1), by name (`"Wk"`, `"Wd"`, `"Wf"`,
+`"Wc"`, `"We"`, `"Wj"`): the parameters `(f1, f2, f3, f4, Q4, f5, Q5, f6, Q6, K)`,
+frequencies in Hz, `None` where the table has infinity (that factor is absent)."""
 
 
 def _optional_float(x: ArrayLike | None) -> Float[Array, ""] | None:

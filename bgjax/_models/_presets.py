@@ -15,7 +15,6 @@ __all__ = [
     "PARAMETER_UNITS",
 ]
 
-#: SI unit of each parameter name, for reports.
 PARAMETER_UNITS = {
     "m_s": "kg", "m_u": "kg", "m": "kg", "m_1": "kg", "m_2": "kg",
     "I_xx": "kg m^2", "I_yy": "kg m^2", "J": "kg m^2",
@@ -27,6 +26,7 @@ PARAMETER_UNITS = {
     "r1": "m", "r2": "m", "r4": "m", "r5": "m", "r7": "m", "r8": "m",
     "L": "m", "E": "m", "G_z": "m", "R_z": "m", "g": "m/s^2",
 }  # fmt: skip
+"""The SI unit of each parameter name, for reports."""
 # Not "J" for a double wishbone's upper-arm pivot [m]: the name is the half car's inertia here.
 
 

@@ -8,6 +8,7 @@ from ._linear import LinearRideModel
 __all__ = ["STANDARD_GRAVITY", "static_element_forces", "static_tyre_loads"]
 
 STANDARD_GRAVITY = 9.80665  # m/s²
+"""Standard gravity `g_n` [m/s²] (9.80665 by definition)."""
 
 
 def static_element_forces(

@@ -133,6 +133,8 @@ _LAYOUTS = {
 }
 
 WheelLayout = Literal["quarter_car", "roll_half_car", "pitch_half_car", "full_car"]
+"""The wheel layouts [`bgjax.wheel_inputs`][] knows: which wheels a model has, and which
+track and axle each one runs on."""
 
 
 class WheelInputs(eqx.Module):
