@@ -93,6 +93,7 @@ nav:
       - Ride data: ride-data.md
       - Vehicle files: vehicle-files.md
   - Command line: cli.md
+  - Experiments and performance: experiments.md
   - Notebooks:
       - notebooks/01_mechanism_loops.ipynb
       - notebooks/02_ride_simulation.ipynb

@@ -171,6 +171,12 @@ def _save_executed(notebook, source, folder):
         folder = NOTEBOOK_DIR.parent / folder
     folder.mkdir(parents=True, exist_ok=True)
     notebook.cells = notebook.cells[1:-1]
+    for cell in notebook.cells:  # numbered as if run without the test's first cell
+        if cell.cell_type == "code" and cell.execution_count is not None:
+            cell.execution_count -= 1
+            for output in cell.outputs:
+                if output.get("execution_count") is not None:
+                    output["execution_count"] -= 1
     digest = hashlib.sha256(source.read_bytes()).hexdigest()
     notebook.metadata["bgjax"] = {"source_sha256": digest}
     target = folder / f"{source.stem}.ipynb"
