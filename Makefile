@@ -25,12 +25,12 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m pytest -q -n 2 --dist loadfile
-	BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m mkdocs build --strict --quiet
 
 # Executes the notebooks (their tests, two at a time), then builds the site strictly.
 docs: $(STAMP)
 	BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m pytest -q -n 2 tests/test_notebooks.py
-	BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m mkdocs build --strict
+	NO_MKDOCS_2_WARNING=1 BGJAX_EXECUTED_NOTEBOOKS=$(EXECUTED_NOTEBOOKS) $(PY) -m mkdocs build --strict
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
