@@ -34,7 +34,8 @@ from mkdocs.structure.files import File
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOK_DIR = ROOT / "notebooks"
-#: Where the notebook tests write the executed copies (the same variable, the same default).
+#: Where the notebook tests save the executed copies when this variable names a folder
+#: (relative: to the repository); `make test` and `make docs` set it to the default.
 EXECUTED_ENV = "BGJAX_EXECUTED_NOTEBOOKS"
 DEFAULT_EXECUTED = ROOT / "build" / "notebooks"
 CLI_MARKER = "<!-- the command-line reference is generated here -->"
@@ -245,7 +246,9 @@ def on_page_content(content: str, page, config, files) -> str:
         if anchor < 0:
             problems.append(f"{name} ({page.file.src_uri}): no entry")
             continue
-        match = _SIGNATURE.search(content, anchor)
+        # the entry's own signature: before the next heading (a member's, or the next entry's)
+        end = content.find('class="doc doc-heading"', content.find(">", anchor))
+        match = _SIGNATURE.search(content, anchor, end if end >= 0 else len(content))
         text = html.unescape(_TAG.sub("", match.group(1))) if match else ""
         absent = [a for a in arguments[name] if not re.search(rf"\b{re.escape(a)}\b", text)]
         if not match or absent:
