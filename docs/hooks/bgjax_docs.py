@@ -11,7 +11,7 @@ Checked (each a build error):
   it; the site renders those copies with their outputs.
 
 Made: the command-line reference from the program's own `--help` texts (`cli.md`), and
-MathML from the TeX of `$$ ... $$` blocks and `\\( ... \\)` spans (so the site needs no
+MathML from the TeX of `$$ ... $$` blocks, each on lines of its own (so the site needs no
 script from elsewhere to show an equation).
 """
 
@@ -157,7 +157,7 @@ def _help(argv: list[str]) -> str:
 
     out = io.StringIO()
     columns = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"
+    os.environ["COLUMNS"] = "80"  # as wide as the page's code blocks
     try:
         with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
             main(argv)
@@ -184,7 +184,6 @@ def cli_reference() -> str:
 
 
 _BLOCK_MATH = re.compile(r"^\$\$\n(.*?)\n\$\$$", re.M | re.S)
-_INLINE_MATH = re.compile(r"\\\((.+?)\\\)")
 
 
 def _mathml(tex: str, display: str) -> str:
@@ -201,10 +200,9 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         if CLI_MARKER not in markdown:
             raise PluginError(f"cli.md lost its marker {CLI_MARKER!r}")
         markdown = markdown.replace(CLI_MARKER, cli_reference())
-    markdown = _BLOCK_MATH.sub(
+    return _BLOCK_MATH.sub(
         lambda m: f'<div class="math">{_mathml(m.group(1), "block")}</div>', markdown
     )
-    return _INLINE_MATH.sub(lambda m: _mathml(m.group(1), "inline"), markdown)
 
 
 # ---------------------------------------------------------------------------------------------
