@@ -76,7 +76,7 @@ from experiments._common import (
 
 __all__ = ["BenchmarkConfig", "exact_reference", "main", "run_benchmark"]
 
-# The full car of the README's tour, without suspension geometry (the linear 7-DOF model).
+# The full car of the tour (docs/index.md), without suspension geometry (the linear 7-DOF model).
 CAR_PARAMETERS = dict(
     m_s=1200.0, I_xx=420.0, I_yy=1800.0, m_u=40.0, k_s=3e4, b_s=2200.0, k_t=2e5, b_t=60.0,
     a=1.1, b=1.5, t_f=1.5, t_r=1.48,

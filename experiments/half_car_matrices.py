@@ -343,7 +343,7 @@ def _telescopic_column_check(rng, n: int) -> dict:
 
 
 def _double_wishbone_checks(n: int) -> list[dict]:
-    """(4.44) column 3 row 5 and (4.45) row 2, at `n` poses of the README's double wishbone."""
+    """(4.44) column 3 row 5 and (4.45) row 2, at `n` poses of the tour's double wishbone."""
     import jax
     import jax.numpy as jnp
 

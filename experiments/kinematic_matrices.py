@@ -54,7 +54,7 @@ __all__ = ["main", "sweep_swing_axle", "sweep_double_wishbone"]
 
 NAME = "kinematic_matrices"
 
-# The geometries of the README's tour [m, rad]; chassis points as (y, z).
+# The geometries of the tour (docs/index.md) [m, rad]; chassis points as (y, z).
 SWING_AXLE = dict(r1=0.25, r2=0.20, r4=0.40)
 SWING_AXLE_POINTS = dict(L=(0.25, 0.45), E=(0.0, 0.0))
 DOUBLE_WISHBONE = dict(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.304, rho4=-1.736)
