@@ -1,16 +1,8 @@
 """Design layer: gradient-based suspension optimisation, comfort / road-holding Pareto fronts,
 and suspension geometry designed to target kinematic curves."""
 
-from ._design import (
-    AssemblyGuard as AssemblyGuard,
-    DesignProblem as DesignProblem,
-    DesignResult as DesignResult,
-    ParetoResult as ParetoResult,
-    assembly_margins as assembly_margins,
-    design as design,
-    pareto_front as pareto_front,
-    write_design_report as write_design_report,
-)
+from ._assembly import AssemblyGuard as AssemblyGuard, assembly_margins as assembly_margins
+from ._design import design as design, pareto_front as pareto_front
 from ._geometry import (
     CurveTarget as CurveTarget,
     GeometryDesignResult as GeometryDesignResult,
@@ -18,3 +10,6 @@ from ._geometry import (
     plot_kinematic_curves as plot_kinematic_curves,
     write_geometry_report as write_geometry_report,
 )
+from ._problem import DesignProblem as DesignProblem
+from ._report import write_design_report as write_design_report
+from ._results import DesignResult as DesignResult, ParetoResult as ParetoResult

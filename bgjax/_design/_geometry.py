@@ -45,7 +45,7 @@ from .._junction import DoubleWishboneSuspension, SwingAxleSuspension
 from .._kinematics import DOUBLE_WISHBONE_LOOPS, DoubleWishboneState, kinematic_curves
 from .._kinematics._curves import VARIABLES, _to_dataset
 from .._types import Array, ArrayLike, Float
-from ._design import AssemblyGuard, _column, _swing_axle_margins
+from ._assembly import AssemblyGuard, _column, _swing_axle_margins
 
 __all__ = [
     "CurveTarget",
