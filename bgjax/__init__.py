@@ -72,6 +72,7 @@ from ._kinematics import (
 from ._metrics import (
     ISO2631_WEIGHTINGS as ISO2631_WEIGHTINGS,
     FrequencyWeighting as FrequencyWeighting,
+    ISO8608Road as ISO8608Road,
     RideSpectra as RideSpectra,
     SpectralQuadrature as SpectralQuadrature,
     SuspensionWorkingSpace as SuspensionWorkingSpace,

@@ -6,13 +6,19 @@ The design objective of a vehicle over a batch of roads × speeds is
 
 with `a_w` the ISO 2631-1 Wk-weighted RMS body acceleration and `τ` the dynamic tyre-load
 ratio (RMS dynamic load over static load), each averaged over every road, speed (and tyre),
-and normalised by the start design `p_0` so that the weights are dimensionless. Each run is
-simulated exactly ([`bgjax.simulate`][]) and reduced by [`bgjax.ride_metrics`][]; the batch is
-one `vmap` over roads and speeds.
+and normalised by the start design `p_0` so that the weights are dimensionless. A stationary
+random road given by its spectrum ([`bgjax.ISO8608Road`][]) is evaluated exactly by
+[`bgjax.spectral_ride_metrics`][] (the expectation, with no sampling error and no
+simulation); a road profile (a realisation, a measured road, a road with events) is simulated
+exactly ([`bgjax.simulate`][]) and reduced by [`bgjax.ride_metrics`][]. The batch is one
+`vmap` over roads and speeds.
 
 Limits `m ≤ m_max` (suspension working space, tyre-load ratio or any other ride metric) become
 normalised constraints `g = m / m_max − 1 ≤ 0`, one per run and per corner (or, with
-`limits_apply_to="batch_mean"`, one per corner on the batch mean), handled either
+`limits_apply_to="batch_mean"`, one per corner on the batch mean). The physical limits, on
+by default, are constraints of the same kind on the vehicle itself
+([`bgjax._design._physical`][]): the static sag of each suspension under gravity (at most
+0.2 m) and the body bounce frequency (1 to 2 Hz). All are handled either
 
 - by the augmented Lagrangian (default; Powell–Hestenes–Rockafellar form for inequalities):
   `J + Σ [max(0, λ + μ g)² − λ²] / (2μ)`; every `multiplier_every` steps the multipliers
@@ -24,6 +30,13 @@ normalised constraints `g = m / m_max − 1 ≤ 0`, one per run and per corner (
 Free parameters are reparameterised as in [`bgjax.fit`][] (positive ones in log space, bounded
 ones through a logistic) and optimised with optax: one jitted step (value and gradient, optax
 update, guard) and a Python loop over the optimiser steps, never over time steps.
+
+**Infeasible limits.** When a design ends with a limit violated, each limit's best
+achievable value is found: one more batched optimisation, one design per limit, each
+minimising that limit's worst value (a smooth maximum over its runs and corners) under the
+physical limits other than itself. A limit whose best value still exceeds it cannot be met by
+any setting of the free parameters (within the physical limits) that the optimiser finds;
+the result reports it so, with that value.
 """
 
 from collections.abc import Callable, Mapping, Sequence
@@ -38,26 +51,57 @@ from ._assembly import (  # noqa: F401 (`_double_wishbone_margins`: for the geom
     AssemblyGuard,
     _double_wishbone_margins,
 )
-from ._optimiser import _check_options, _optimise
+from ._optimiser import _check_options, _optimise, design_row
+from ._physical import BOUNCE
 from ._problem import DesignProblem
 from ._results import DesignResult, ParetoResult
 
 __all__ = ["design", "pareto_front"]
 
 
+def _worst(problem, detail, key, i) -> float:
+    """A limit's worst value in design `i`: the largest constrained metric, or for the bounce
+    frequency the frequency itself."""
+    if key == BOUNCE:
+        return float(np.asarray(detail["vehicle_metrics"][BOUNCE])[i])
+    limit = problem.physical_limits[key][0] if key not in problem.limits else None
+    limit = problem.limits[key][0] if limit is None else limit
+    g = np.asarray(detail["limits"][key][i])
+    return float(limit * (1.0 + g.max()))
+
+
 def _constraint_summary(problem, start, final, i, constraint_tolerance):
     out = {}
-    for key, (limit, _) in problem.limits.items():
+    ride = {k: (v, "every run" if problem.limits_apply_to == "every_run" else "batch mean")
+            for k, (v, _) in problem.limits.items()}  # fmt: skip
+    physical = {k: (v, "vehicle") for k, (v, _) in problem.physical_limits.items()}
+    for key, (limit, applies_to) in {**ride, **physical}.items():
         g = np.asarray(final["limits"][key][i])
-        g0 = np.asarray(start["limits"][key][0])
         out[key] = {
-            "limit": limit,
-            "worst": float(limit * (1.0 + g.max())),
-            "start_worst": float(limit * (1.0 + g0.max())),
+            "limit": list(limit) if isinstance(limit, tuple) else limit,
+            "worst": _worst(problem, final, key, i),
+            "start_worst": _worst(problem, start, key, 0),
             "satisfied": bool(g.max() <= constraint_tolerance),
-            "applies_to": problem.limits_apply_to,
+            "applies_to": applies_to if key in ride else "vehicle",
         }
     return out
+
+
+def _best_achievable(problem, keys, constraint_tolerance, **options) -> dict[str, dict]:
+    """Per limit key: the best value of its worst run that a design minimising it alone (under
+    the physical limits other than itself) reaches, and whether that meets the limit."""
+    rows = np.stack([design_row(problem, 0.0, 0.0, limit=k) for k in keys])
+    out = _optimise(problem, rows, **options)
+    summary = {}
+    for i, key in enumerate(keys):
+        c = _constraint_summary(problem, out["start"], out["final"], i, constraint_tolerance)[key]
+        summary[key] = {
+            "limit": c["limit"],
+            "best": c["worst"],
+            "achievable": c["satisfied"],
+            "parameters": dict(zip(problem.space.labels, out["physical"][i].tolist())),
+        }
+    return summary
 
 
 def _make_problem(
@@ -71,6 +115,7 @@ def _make_problem(
     wheelbase,
     road_labels,
     simulate_options,
+    physical_limits,
 ):
     return DesignProblem(
         vehicle,
@@ -83,6 +128,7 @@ def _make_problem(
         wheelbase=wheelbase,
         road_labels=road_labels,
         simulate_options=simulate_options,
+        physical_limits=physical_limits,
     )
 
 
@@ -110,6 +156,8 @@ def design(
     wheelbase: float | None = None,
     road_labels: Sequence[str] | None = None,
     simulate_options: Mapping | None = None,
+    physical_limits: Mapping | None = None,
+    best_achievable: bool = True,
 ) -> DesignResult:
     """Optimise a vehicle's suspension parameters for ride comfort and road holding, under
     limits on working space, tyre load or any other ride metric (see the module notes).
@@ -118,8 +166,11 @@ def design(
 
     - `vehicle`: the start design ([`bgjax.QuarterCar`][], [`bgjax.HalfCar`][],
       [`bgjax.FullCar`][] with any corner modules).
-    - `roads`: a list of [`bgjax.RoadProfile`][]s of equal grids (e.g. ISO 8608 classes B–D),
-      or one profile stacked with [`bgjax.stack_profiles`][].
+    - `roads`: a list of stationary roads, [`bgjax.ISO8608Road`][] (e.g. classes B and C;
+      evaluated spectrally, exactly), and/or of [`bgjax.RoadProfile`][]s of equal grids
+      (simulated: a road with events, a measured road, or a realisation of a random road,
+      `ISO8608Road.profile(key, ...)` or [`bgjax.iso8608_profile`][], to evaluate it in the
+      time domain by choice); or one profile stacked with [`bgjax.stack_profiles`][].
     - `speeds`: forward speeds [m/s]; every road is driven at every speed.
     - `free`: parameter paths (`"k_s"`, `"alpha"`, `"suspensions[0].G_z"`), or a mapping path
       → `(lo, hi)` bounds or `None`; positive parameters move in log space.
@@ -144,6 +195,10 @@ def design(
       vehicle's (`quarter_car`, `roll_half_car`, `full_car`).
     - `road_labels`: one label per road, for reports.
     - `simulate_options`: keyword arguments for [`bgjax.simulate`][].
+    - `physical_limits`: `None` for the defaults, `{"static_sag": 0.2, "body_bounce_frequency":
+      (1.0, 2.0)}` (m, Hz), a mapping with either or both keys, or `{}` for none.
+    - `best_achievable`: when a limit ends violated, find each limit's best achievable value
+      (module notes; one more optimisation of as many steps).
 
     **Returns:** a [`DesignResult`][].
     """
@@ -166,10 +221,9 @@ def design(
         wheelbase,
         road_labels,
         simulate_options,
+        physical_limits,
     )
-    out = _optimise(
-        problem,
-        weights,
+    options = dict(
         method=method,
         optimiser=optimiser,
         steps=steps,
@@ -178,11 +232,17 @@ def design(
         max_penalty=max_penalty,
         multiplier_every=multiplier_every,
         guard=guard,
-        progress=progress,
     )
+    out = _optimise(problem, design_row(problem, *weights[0])[None], progress=progress, **options)
     start, final = out["start"], out["final"]
     physical = out["physical"][0]
     constraints = _constraint_summary(problem, start, final, 0, constraint_tolerance)
+    satisfied = all(c["satisfied"] for c in constraints.values())
+    feasibility = None
+    if not satisfied and best_achievable:
+        feasibility = _best_achievable(
+            problem, list(constraints), constraint_tolerance, progress=None, **options
+        )
     w_c, w_r = weights[0]
     comfort = float(out["final_summary"]["comfort"][0])
     road = float(out["final_summary"]["road_holding"][0])
@@ -201,7 +261,7 @@ def design(
         metrics={k: np.asarray(v[0]) for k, v in final["metrics"].items()},
         start_metrics={k: np.asarray(v[0]) for k, v in start["metrics"].items()},
         constraints=constraints,
-        satisfied=all(c["satisfied"] for c in constraints.values()),
+        satisfied=satisfied,
         margins={k: float(v[0]) for k, v in final["margins"].items()},
         history={k: v[:, 0] for k, v in out["history"].items()},
         n_steps=out["n_steps"],
@@ -210,6 +270,9 @@ def design(
         speeds=np.asarray(problem.speeds),
         road_labels=problem.road_labels,
         n_traces=out["n_traces"],
+        vehicle_metrics={k: float(v[0]) for k, v in final["vehicle_metrics"].items()},
+        start_vehicle_metrics={k: float(v[0]) for k, v in start["vehicle_metrics"].items()},
+        best_achievable=feasibility,
     )
 
 
@@ -236,6 +299,7 @@ def pareto_front(
     wheelbase: float | None = None,
     road_labels: Sequence[str] | None = None,
     simulate_options: Mapping | None = None,
+    physical_limits: Mapping | None = None,
 ) -> ParetoResult:
     """The comfort / road-holding Pareto front: one design per weight, all optimised at once
     (the optimiser step is `vmap`ped over the weights: one loop, and one compilation unless an
@@ -270,11 +334,12 @@ def pareto_front(
         wheelbase,
         road_labels,
         simulate_options,
+        physical_limits,
     )
     pairs = np.stack([1.0 - w, w], axis=1)
     out = _optimise(
         problem,
-        pairs,
+        np.stack([design_row(problem, *pair) for pair in pairs]),
         method=method,
         optimiser=optimiser,
         steps=steps,
@@ -300,8 +365,8 @@ def pareto_front(
         labels=problem.space.labels,
         vehicles=[problem.space.apply(vehicle, jnp.asarray(p)) for p in out["physical"]],
         satisfied=np.array([all(c["satisfied"] for c in s.values()) for s in summaries]),
-        worst={k: np.array([s[k]["worst"] for s in summaries]) for k in problem.limits},
-        limits={k: v for k, (v, _) in problem.limits.items()},
+        worst={k: np.array([s[k]["worst"] for s in summaries]) for k in summaries[0]},
+        limits={k: s["limit"] for k, s in summaries[0].items()},
         history=out["history"],
         start=problem.space.initial_physical(),
         start_comfort=out["comfort_ref"],

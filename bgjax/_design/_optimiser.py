@@ -54,21 +54,47 @@ class _StepSettings(eqx.Module):
     max_penalty: Float[Array, ""]
 
 
+# The temperature of the smooth maximum `t·log Σ exp(r/t)` over a limit's normalised values
+# `r = m / m_max` when a design minimises a limit's worst value (its best achievable value).
+_SOFTMAX_TEMPERATURE = 0.01
+
+
+def design_row(problem: DesignProblem, comfort_weight, road_holding_weight, limit=None):
+    """One design's row of weights: `(w_c, w_r)`, a weight per limit block on its smooth
+    worst value, and a mask per constraint entry (1: enforced). With `limit` (a key): that
+    limit's worst value is minimised alone, under the physical limits other than itself."""
+    blocks = problem.constraint_blocks()
+    physical = {k for k, _ in problem.physical_limit_metrics}
+    block_weights = np.array([1.0 if key == limit else 0.0 for key, _, _ in blocks])
+    mask = np.ones(problem.n_constraints)
+    if limit is not None:
+        for key, start, stop in blocks:
+            if key == limit or key not in physical:
+                mask[start:stop] = 0.0
+    return np.concatenate([[comfort_weight, road_holding_weight], block_weights, mask])
+
+
 def _lagrangian(problem: DesignProblem, settings: _StepSettings, theta, w, lam, mu, scales):
     guard = settings.guard
     vehicle = problem.vehicle_at(theta)
     objective, metrics = problem.objective(theta, w[0], w[1], scales[0], scales[1])
     comfort, road = problem.comfort_and_road_holding(metrics)
-    g = problem.constraint_vector(metrics)
+    vehicle_metrics = problem.vehicle_metrics(theta)
+    g = problem.constraint_vector(metrics, vehicle_metrics)
+    blocks = problem.constraint_blocks()
+    block_weights, mask = w[2 : 2 + len(blocks)], w[2 + len(blocks) :]
+    for weight, (_, start, stop) in zip(block_weights, blocks):
+        r = (g[start:stop] + 1.0) / _SOFTMAX_TEMPERATURE
+        objective = objective + weight * _SOFTMAX_TEMPERATURE * jax.nn.logsumexp(r)
     if settings.augmented_lagrangian:
-        penalty_term = jnp.sum(jnp.maximum(lam + mu * g, 0.0) ** 2 - lam**2) / (2 * mu)
+        penalty_term = jnp.sum(mask * (jnp.maximum(lam + mu * g, 0.0) ** 2 - lam**2)) / (2 * mu)
     else:
-        penalty_term = 0.5 * mu * jnp.sum(jnp.maximum(g, 0.0) ** 2)
+        penalty_term = 0.5 * mu * jnp.sum(mask * jnp.maximum(g, 0.0) ** 2)
     margins = guard.margins(vehicle)
     total = objective + penalty_term
     if guard.barrier_weight > 0:
         total = total + guard.barrier_weight * _barrier(margins, guard.barrier_width)
-    violation = jnp.max(jnp.maximum(g, 0.0)) if g.shape[0] else jnp.zeros(())
+    violation = jnp.max(mask * jnp.maximum(g, 0.0)) if g.shape[0] else jnp.zeros(())
     aux = dict(
         objective=objective,
         comfort=comfort,
@@ -76,7 +102,12 @@ def _lagrangian(problem: DesignProblem, settings: _StepSettings, theta, w, lam, 
         max_violation=violation,
         lowest_margin=_lowest(margins),
         constraints=g,
-        detail=dict(metrics=metrics, margins=margins, limits=problem.constraint_values(metrics)),
+        detail=dict(
+            metrics=metrics,
+            vehicle_metrics=vehicle_metrics,
+            margins=margins,
+            limits=problem.constraint_values(metrics, vehicle_metrics),
+        ),
     )
     return total, aux
 
@@ -103,7 +134,8 @@ def _step(problem: DesignProblem, settings: _StepSettings, carry, w, scales):
     violation = aux["max_violation"]
     if settings.augmented_lagrangian and g.shape[0]:
         outer = (count + 1) % settings.multiplier_every == 0
-        lam = jnp.where(outer & finite, jnp.maximum(lam + mu * g, 0.0), lam)
+        mask = w[w.shape[0] - g.shape[0] :]
+        lam = jnp.where(outer & finite, mask * jnp.maximum(lam + mu * g, 0.0), lam)
         grow = outer & (violation > 0.25 * last_violation)
         new_mu = jnp.where(
             grow, jnp.minimum(mu * settings.penalty_growth, settings.max_penalty), mu

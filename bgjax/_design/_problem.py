@@ -1,4 +1,17 @@
-"""The design problem: vehicle, free parameters, roads × speeds and limits, resolved once."""
+"""The design problem: vehicle, free parameters, roads × speeds and limits, resolved once.
+
+Roads come in two kinds, evaluated by two routes:
+
+- a stationary random road given by its spectrum, [`bgjax.ISO8608Road`][]: its metrics are
+  the exact expectations of [`bgjax.spectral_ride_metrics`][] (smooth in the parameters, no
+  sampling error, no simulation);
+- a [`bgjax.RoadProfile`][] (one realisation of a random road, a measured road, a road with
+  events such as bumps, potholes or kerbs): simulated ([`bgjax.simulate`][]) and reduced by
+  [`bgjax.ride_metrics`][].
+
+A batch may hold both; each run's metrics are then the names both routes define (a
+spectrum has no peaks).
+"""
 
 import math
 from collections.abc import Mapping, Sequence
@@ -10,10 +23,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._identify._parameters import ParameterSpace
+from .._metrics import ISO8608Road
 from .._models import FullCar, HalfCar, QuarterCar
 from .._roads import RoadProfile, wheel_inputs
 from .._simulate import ride_metrics, simulate, stack_profiles
 from .._types import Array, Float
+from ._physical import BOUNCE, check_physical_limits, physical_metrics
 
 __all__ = ["DesignProblem"]
 
@@ -31,21 +46,41 @@ def _default_layout(vehicle) -> str:
     raise ValueError(f"no default wheel layout for a {type(vehicle).__name__}; pass layout=")
 
 
-def _stack_roads(roads) -> RoadProfile:
-    if isinstance(roads, RoadProfile):
-        if roads.elevation.ndim == 2:  # one road
-            roads = stack_profiles([roads])
-    else:
-        roads = list(roads)
-        if not roads or not all(isinstance(r, RoadProfile) for r in roads):
-            raise ValueError(
-                "roads must be a non-empty list of bgjax.RoadProfile (e.g. "
-                "bgjax.iso8608_profile) or one stacked profile"
-            )
-        roads = stack_profiles(roads)
-    if roads.elevation.ndim != 3:
+def _split_roads(roads) -> tuple[RoadProfile | None, tuple, tuple[tuple[int, int], ...]]:
+    """`(stacked profiles or None, spectra, order)`: `order[j]` is road `j`'s `(route,
+    index)`, route 0 the profiles, 1 the spectra."""
+    if isinstance(roads, RoadProfile | ISO8608Road):
+        roads = [roads]
+    roads = list(roads)
+    if not roads or not all(isinstance(r, RoadProfile | ISO8608Road) for r in roads):
+        raise ValueError(
+            "roads must be a non-empty list of bgjax.ISO8608Road (a stationary road, "
+            "evaluated spectrally) and/or bgjax.RoadProfile (simulated: e.g. "
+            "bgjax.iso8608_profile, a measured road, a road with events), or one stacked "
+            "profile"
+        )
+    profiles, spectra, order = [], [], []
+    for road in roads:
+        if isinstance(road, ISO8608Road):
+            order.append((1, len(spectra)))
+            spectra.append(road)
+        elif road.elevation.ndim == 3:  # a stacked batch
+            if len(roads) != 1:
+                raise ValueError("a stacked profile is the whole batch: pass it alone")
+            order += [(0, j) for j in range(road.elevation.shape[0])]
+            profiles = road
+        else:
+            order.append((0, len(profiles)))
+            profiles.append(road)
+    if isinstance(profiles, list):
+        profiles = stack_profiles(profiles) if profiles else None
+    if profiles is not None and profiles.elevation.ndim != 3:
         raise ValueError("roads must be profiles or one profile stacked with stack_profiles")
-    return roads
+    return profiles, tuple(spectra), tuple(order)
+
+
+def _road_label(route: int, index: int, spectra) -> str:
+    return spectra[index].label if route == 1 else f"road_{index}"
 
 
 class DesignProblem(eqx.Module):
@@ -67,10 +102,12 @@ class DesignProblem(eqx.Module):
     vehicle: object
     space: ParameterSpace
     theta_start: Float[Array, " n_free"]
-    roads: RoadProfile
+    roads: RoadProfile | None  # the simulated ones, stacked
+    spectra: tuple[ISO8608Road, ...]  # the stationary ones, evaluated spectrally
     speeds: Float[Array, " n_speeds"]
     simulate_options: dict
     limit_values: dict[str, Float[Array, ""]]
+    physical_values: dict[str, Float[Array, " 2"]]  # (lo, hi); lo 0 for an upper limit
     road_labels: tuple[str, ...] = eqx.field(static=True)
     layout: str = eqx.field(static=True)
     wheelbase: float | None = eqx.field(static=True)
@@ -80,6 +117,9 @@ class DesignProblem(eqx.Module):
     limits_apply_to: str = eqx.field(static=True)
     # (limit key, the metric names it constrains), in the order the user gave the limits.
     limit_metrics: tuple[tuple[str, tuple[str, ...]], ...] = eqx.field(static=True)
+    # (physical limit key, the vehicle metric names it constrains)
+    physical_limit_metrics: tuple[tuple[str, tuple[str, ...]], ...] = eqx.field(static=True)
+    road_order: tuple[tuple[int, int], ...] = eqx.field(static=True)
 
     def __init__(
         self,
@@ -94,6 +134,7 @@ class DesignProblem(eqx.Module):
         wheelbase: float | None = None,
         road_labels: Sequence[str] | None = None,
         simulate_options: Mapping | None = None,
+        physical_limits: Mapping | None = None,
     ):
         if not hasattr(vehicle, "linear_model") or not hasattr(vehicle, "_value_checks"):
             raise TypeError(
@@ -105,8 +146,8 @@ class DesignProblem(eqx.Module):
         # θ of the vehicle's own values: the optimiser starts there (θ = 0 is the reference
         # value only for unbounded parameters; for bounded ones it is mid-range).
         self.theta_start = jnp.asarray(self.space.to_theta(self.space.initial_physical()))
-        self.roads = _stack_roads(roads)
-        n_roads = self.roads.elevation.shape[0]
+        self.roads, self.spectra, self.road_order = _split_roads(roads)
+        n_roads = len(self.road_order)
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
         if speeds.ndim != 1 or speeds.size == 0:
             raise ValueError(
@@ -118,11 +159,16 @@ class DesignProblem(eqx.Module):
         self.road_labels = (
             tuple(road_labels)
             if road_labels is not None
-            else tuple(f"road_{j}" for j in range(n_roads))
+            else tuple(_road_label(r, i, self.spectra) for r, i in self.road_order)
         )
         if len(self.road_labels) != n_roads:
             raise ValueError(f"{len(self.road_labels)} road labels for {n_roads} roads")
         self.layout = _default_layout(vehicle) if layout is None else layout
+        if self.spectra and self.layout != _DEFAULT_LAYOUT.get(type(vehicle)):
+            raise ValueError(
+                f"an ISO8608Road is evaluated on the {type(vehicle).__name__}'s own wheel "
+                f"layout, not {self.layout!r}; pass road profiles for another layout"
+            )
         self.wheelbase = None if wheelbase is None else float(wheelbase)
         options = dict(simulate_options or {})
         for key in ("outputs", "throw"):
@@ -149,11 +195,48 @@ class DesignProblem(eqx.Module):
         checked = self._check_limits(limits or {})
         self.limit_metrics = tuple((k, names) for k, (_, names) in checked.items())
         self.limit_values = {k: jnp.asarray(v, dtype=float) for k, (v, _) in checked.items()}
+        physical = check_physical_limits(physical_limits)
+        vehicle_names = tuple(jax.eval_shape(physical_metrics, vehicle))
+        self.physical_limit_metrics = tuple(
+            (k, tuple(n for n in vehicle_names if n == k or n.startswith(f"{k}_")))
+            for k in physical
+        )
+        self.physical_values = {
+            k: jnp.asarray(v if isinstance(v, tuple) else (0.0, v), dtype=float)
+            for k, v in physical.items()
+        }
 
     @property
     def limits(self) -> dict[str, tuple[float, tuple[str, ...]]]:
-        """Per limit key: its value and the metric names it constrains."""
+        """Per ride limit key: its value and the metric names it constrains."""
         return {k: (float(self.limit_values[k]), names) for k, names in self.limit_metrics}
+
+    @property
+    def physical_limits(self) -> dict[str, tuple[float | tuple[float, float], tuple[str, ...]]]:
+        """Per physical limit key: its value (a maximum, or a `(lo, hi)` range) and the vehicle
+        metric names it constrains."""
+        out = {}
+        for k, names in self.physical_limit_metrics:
+            lo, hi = (float(v) for v in self.physical_values[k])
+            out[k] = ((lo, hi) if k == BOUNCE else hi, names)
+        return out
+
+    def constraint_blocks(self) -> tuple[tuple[str, int, int], ...]:
+        """`(limit key, start, stop)` of each limit's entries in [`constraint_vector`][]."""
+        per = (
+            1
+            if self.limits_apply_to == "batch_mean"
+            else (len(self.road_order) * self.speeds.shape[0])
+        )
+        sizes = [(k, len(m) * per) for k, m in self.limit_metrics]
+        sizes += [
+            (k, 2 * len(m) if k == BOUNCE else len(m)) for k, m in self.physical_limit_metrics
+        ]
+        out, start = [], 0
+        for key, size in sizes:
+            out.append((key, start, start + size))
+            start += size
+        return tuple(out)
 
     def _check_limits(self, limits: Mapping[str, float]) -> dict[str, tuple[float, tuple]]:
         out = {}
@@ -175,12 +258,8 @@ class DesignProblem(eqx.Module):
 
     @property
     def n_constraints(self) -> int:
-        per = (
-            1
-            if self.limits_apply_to == "batch_mean"
-            else (self.roads.elevation.shape[0] * self.speeds.shape[0])
-        )
-        return sum(len(m) for _, m in self.limit_metrics) * per
+        blocks = self.constraint_blocks()
+        return blocks[-1][2] if blocks else 0
 
     def vehicle_at(self, theta: Float[Array, " n_free"]):
         """The vehicle at the unconstrained parameters `theta`."""
@@ -199,13 +278,55 @@ class DesignProblem(eqx.Module):
             result.success
         )
 
+    def _spectral_metrics(self, vehicle, road: ISO8608Road, speed):
+        values = road.ride_metrics(vehicle, speed, wheelbase=self.wheelbase)
+        # A faulty member (an unstable trial vehicle) is NaN: mark it inf, as a failed run.
+        success = jnp.all(jnp.stack([jnp.isfinite(v) for v in values.values()]))
+        return {k: jnp.where(success, v, jnp.inf) for k, v in values.items()}, success
+
+    def _route_metrics(self, vehicle):
+        """Per route: `(metrics, success)` of the simulated roads (or `None`), and of each
+        spectral road; name → `(n, n_speeds)` / `(n_speeds,)`."""
+        simulated = None
+        if self.roads is not None:
+            per_speed = jax.vmap(self._run_metrics, in_axes=(None, None, 0))
+            simulated = jax.vmap(per_speed, in_axes=(None, 0, None))(
+                vehicle, self.roads, self.speeds
+            )
+        per_speed = jax.vmap(self._spectral_metrics, in_axes=(None, None, 0))
+        spectral = [per_speed(vehicle, road, self.speeds) for road in self.spectra]
+        return simulated, spectral
+
     def batch_metrics(self, theta) -> tuple[dict[str, jax.Array], jax.Array]:
         """Every ride metric of every run, name → `(n_roads, n_speeds)`, and the runs'
         success flags."""
-        vehicle = self.vehicle_at(theta)
-        per_speed = jax.vmap(self._run_metrics, in_axes=(None, None, 0))
-        per_road = jax.vmap(per_speed, in_axes=(None, 0, None))
-        return per_road(vehicle, self.roads, self.speeds)
+        simulated, spectral = self._route_metrics(self.vehicle_at(theta))
+        names = getattr(self, "metric_names", None)
+        if names is None:  # during __init__: the names both routes define
+            keys = [set(simulated[0])] if simulated is not None else []
+            keys += [set(m) for m, _ in spectral]
+            first = simulated[0] if simulated is not None else spectral[0][0]
+            names = tuple(k for k in first if all(k in s for s in keys))
+
+        metrics = {}
+        for name in names:
+            rows = [
+                simulated[0][name][index] if route == 0 else spectral[index][0][name]
+                for route, index in self.road_order
+            ]
+            metrics[name] = jnp.stack(rows)
+        success = jnp.stack(
+            [
+                simulated[1][index] if route == 0 else spectral[index][1]
+                for route, index in self.road_order
+            ]
+        )
+        return metrics, success
+
+    def vehicle_metrics(self, theta) -> dict[str, jax.Array]:
+        """The physical limits' metrics of the vehicle at `theta`: `static_sag<suffix>` [m]
+        per suspension and `body_bounce_frequency` [Hz] ([`bgjax._design._physical`][])."""
+        return physical_metrics(self.vehicle_at(theta))
 
     def comfort_and_road_holding(self, metrics) -> tuple[jax.Array, jax.Array]:
         """Batch means: Wk-weighted RMS body acceleration [m/s²] and tyre-load ratio (over
@@ -232,17 +353,27 @@ class DesignProblem(eqx.Module):
         )
         return value, metrics
 
-    def constraint_values(self, metrics) -> dict[str, jax.Array]:
-        """Per limit, the normalised constraints `m / m_max − 1` (≤ 0 when satisfied), shape
-        `(n_matched_metrics, n_roads, n_speeds)` or `(n_matched_metrics,)` for batch means."""
+    def constraint_values(self, metrics, vehicle_metrics=None) -> dict[str, jax.Array]:
+        """Per limit, the normalised constraints (≤ 0 when satisfied): `m / m_max − 1` of a
+        ride limit, shape `(n_matched_metrics, n_roads, n_speeds)` or `(n_matched_metrics,)`
+        for batch means; of a physical limit (with `vehicle_metrics`), `m / m_max − 1` per
+        suspension for the sag, `(f / hi − 1, 1 − f / lo)` for the bounce frequency."""
         out = {}
         for key, names in self.limit_metrics:
             m = jnp.stack([metrics[n] for n in names])
             if self.limits_apply_to == "batch_mean":
                 m = jnp.mean(m, axis=(1, 2))
             out[key] = m / self.limit_values[key] - 1.0
+        if vehicle_metrics is not None:
+            for key, names in self.physical_limit_metrics:
+                m = jnp.stack([vehicle_metrics[n] for n in names])
+                lo, hi = self.physical_values[key][0], self.physical_values[key][1]
+                if key == BOUNCE:
+                    out[key] = jnp.concatenate([m / hi - 1.0, 1.0 - m / lo])
+                else:
+                    out[key] = m / hi - 1.0
         return out
 
-    def constraint_vector(self, metrics) -> jax.Array:
-        parts = [g.reshape(-1) for g in self.constraint_values(metrics).values()]
+    def constraint_vector(self, metrics, vehicle_metrics=None) -> jax.Array:
+        parts = [g.reshape(-1) for g in self.constraint_values(metrics, vehicle_metrics).values()]
         return jnp.concatenate(parts) if parts else jnp.zeros((0,))

@@ -1,7 +1,7 @@
 """The results of a design and of a Pareto front: tables and JSON-ready records."""
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,8 +24,15 @@ class DesignResult:
       [m/s²], tyre-load ratio); `start_comfort`, `start_road_holding` at the start.
     - `objective`, `start_objective`: the normalised weighted objective `J`.
     - `metrics`, `start_metrics`: every ride metric, name → `(n_roads, n_speeds)`.
-    - `constraints`: per limit, `{"limit", "worst" (the largest constrained metric value),
-      "satisfied"}`; `satisfied`: all of them (within `constraint_tolerance`).
+    - `constraints`: per limit, the ride limits and then the physical ones, `{"limit",
+      "worst" (the largest constrained metric value; for the bounce frequency, the
+      frequency), "start_worst", "satisfied", "applies_to"}`; `satisfied`: all of them
+      (within `constraint_tolerance`).
+    - `vehicle_metrics`, `start_vehicle_metrics`: the physical limits' metrics
+      (`static_sag<suffix>` [m], `body_bounce_frequency` [Hz]).
+    - `best_achievable`: `None` when every limit is met; else per limit `{"limit", "best"
+      (its best worst value found by minimising it alone under the other physical
+      limits), "achievable" (whether that meets the limit), "parameters"}`.
     - `margins`: the final [`assembly_margins`][] (all positive).
     - `history`: name → per-step array: `objective`, `comfort`, `road_holding`, `lagrangian`,
       `max_violation` (largest `g`, clipped at 0), `lowest_margin`, `step_scale` (1 full
@@ -58,6 +65,16 @@ class DesignResult:
     speeds: np.ndarray
     road_labels: tuple[str, ...]
     n_traces: int = 1
+    vehicle_metrics: dict[str, float] = field(default_factory=dict)
+    start_vehicle_metrics: dict[str, float] = field(default_factory=dict)
+    best_achievable: dict[str, dict] | None = None
+
+    @property
+    def infeasible(self) -> tuple[str, ...]:
+        """The limits that no setting the optimiser found meets (each minimised alone)."""
+        if self.best_achievable is None:
+            return ()
+        return tuple(k for k, v in self.best_achievable.items() if not v["achievable"])
 
     def table(self) -> list[dict]:
         """Rows `parameter, start, optimised, change_percent, unit`."""
@@ -108,13 +125,34 @@ class DesignResult:
         for key, c in self.constraints.items():
             metric_rows.append(
                 [
-                    f"limit {key} (worst run)",
+                    f"limit {key} ({'worst run' if c['applies_to'] != 'vehicle' else 'vehicle'})",
                     f"{c['start_worst']:.5g}",
                     f"{c['worst']:.5g}",
-                    f"<= {c['limit']:.5g}: {'ok' if c['satisfied'] else 'VIOLATED'}",
+                    f"{_bound(c['limit'])}: {'ok' if c['satisfied'] else 'VIOLATED'}",
                 ]
             )
         lines += [""] + _text_table(["metric", "start", "optimised", "limit"], metric_rows)
+        if self.best_achievable is not None:
+            rows = [
+                [key, f"{v['best']:.5g}", _bound(v["limit"]),
+                 "yes" if v["achievable"] else "NO: infeasible"]
+                for key, v in self.best_achievable.items()
+            ]  # fmt: skip
+            lines += [
+                "",
+                "Limits not all met. Each limit minimised alone (under the other physical limits):",
+            ]
+            lines += _text_table(["limit", "best achievable", "limit", "can be met"], rows)
+            if self.infeasible:
+                lines.append(
+                    f"infeasible: {', '.join(self.infeasible)} (no setting of the free "
+                    "parameters found meets it); loosen it, free more parameters, or "
+                    "leave out the roads and speeds that exceed it"
+                )
+            else:
+                lines.append(
+                    "each limit can be met alone but not all together (or more steps are needed)"
+                )
         return "\n".join(lines)
 
     def record(self) -> dict:
@@ -139,6 +177,10 @@ class DesignResult:
             "objective": self.objective,
             "start_objective": self.start_objective,
             "constraints": self.constraints,
+            "vehicle_metrics": self.vehicle_metrics,
+            "start_vehicle_metrics": self.start_vehicle_metrics,
+            "best_achievable": self.best_achievable,
+            "infeasible": list(self.infeasible),
             "margins": self.margins,
             "speeds": self.speeds.tolist(),
             "road_labels": list(self.road_labels),
@@ -154,7 +196,9 @@ class ParetoResult:
     - `weights`: `(n,)`, the weight `w` of road holding (comfort gets `1 − w`).
     - `comfort`, `road_holding`, `objective`: `(n,)` batch means at each optimum.
     - `parameters`: `(n, n_free)` physical values; `labels`; `vehicles`: one per weight.
-    - `satisfied`: `(n,)`, every limit met; `worst`: limit name → `(n,)` worst metric value.
+    - `satisfied`: `(n,)`, every limit met (ride and physical); `worst`: limit name →
+      `(n,)` worst metric value (for the bounce frequency, the frequency); `limits`: limit
+      name → its value (a `[lo, hi]` range for the bounce frequency).
     - `history`: name → `(n_steps, n)`, as [`DesignResult`][]'s.
     - `start_comfort`, `start_road_holding`: of the common start design.
     """
@@ -217,6 +261,12 @@ class ParetoResult:
             "n_steps": self.n_steps,
             "history": {k: v.tolist() for k, v in self.history.items()},
         }
+
+
+def _bound(limit) -> str:
+    if isinstance(limit, list | tuple):
+        return f"in [{limit[0]:.5g}, {limit[1]:.5g}]"
+    return f"<= {limit:.5g}"
 
 
 def _text_table(head, rows) -> list[str]:

@@ -16,6 +16,7 @@ from ._ride import (
     weighted_rms as weighted_rms,
 )
 from ._spectral import (
+    ISO8608Road as ISO8608Road,
     RideSpectra as RideSpectra,
     SpectralQuadrature as SpectralQuadrature,
     frequency_response as frequency_response,

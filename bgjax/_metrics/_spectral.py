@@ -66,7 +66,13 @@ from .._models import (
     QuarterCar,
     static_tyre_loads,
 )
-from .._roads import AbstractTrackCoherence, IdenticalTracks, iso8608_roughness
+from .._roads import (
+    AbstractTrackCoherence,
+    IdenticalTracks,
+    RoadProfile,
+    iso8608_profile,
+    iso8608_roughness,
+)
 from .._roads._iso8608 import (
     ISO8608_MAX_SPATIAL_FREQUENCY,
     ISO8608_MIN_SPATIAL_FREQUENCY,
@@ -77,6 +83,7 @@ from .._types import Array, ArrayLike, Float, as_float, is_concrete
 from ._weighting import weighting_response
 
 __all__ = [
+    "ISO8608Road",
     "RideSpectra",
     "SpectralQuadrature",
     "frequency_response",
@@ -787,3 +794,134 @@ def _spectral_metrics(
         output_names=("comfort_wk",) + outputs,
     )
     return metrics, spectra, faults
+
+
+# ----------------------------------------------------------------------------------------
+# A stationary road as a spectrum.
+
+
+class ISO8608Road(eqx.Module):
+    """A stationary random ISO 8608 road described by its spectrum, not by a realisation.
+
+    What [`bgjax.iso8608_profile`][] draws one profile of (the same arguments, the same PSD
+    `G_d(n) = G_d(n0)·(n/n0)^(−w)` on the same band, the same track models), kept as the
+    spectrum itself: [`bgjax.design`][] and [`bgjax.pareto_front`][] evaluate such a road by
+    [`bgjax.spectral_ride_metrics`][], exactly and without a simulation, and [`profile`][]
+    draws a realisation for the time domain.
+
+    **Arguments:**
+
+    - `road_class`: an ISO 8608 class letter `"A"` to `"H"`; or give `roughness`.
+    - `roughness`: `G_d(n0)` [m³], positive.
+    - `waviness`: the PSD exponent `w` (2 in ISO 8608).
+    - `min_spatial_frequency`, `max_spatial_frequency`: the band [cycles/m] (ISO 8608's 0.011
+      to 2.83 by default).
+    - `tracks`: `None` (one track under both sides), or [`bgjax.IdenticalTracks`][],
+      [`bgjax.IndependentTracks`][], [`bgjax.ExponentialCoherence`][] for two.
+    - `quadrature`: the [`bgjax.SpectralQuadrature`][] of its spectral metrics.
+
+    The numbers are array leaves (differentiable; another roughness does not recompile a
+    design); `road_class` is a label, `tracks`' type and `quadrature` are structure.
+    """
+
+    roughness: Float[Array, ""]
+    waviness: Float[Array, ""]
+    min_spatial_frequency: Float[Array, ""]
+    max_spatial_frequency: Float[Array, ""]
+    tracks: AbstractTrackCoherence | None
+    quadrature: SpectralQuadrature = eqx.field(static=True)
+    road_class: str | None = eqx.field(static=True)
+
+    def __init__(
+        self,
+        road_class: str | None = None,
+        *,
+        roughness: Float[ArrayLike, ""] | None = None,
+        waviness: Float[ArrayLike, ""] = 2.0,
+        min_spatial_frequency: Float[ArrayLike, ""] = ISO8608_MIN_SPATIAL_FREQUENCY,
+        max_spatial_frequency: Float[ArrayLike, ""] = ISO8608_MAX_SPATIAL_FREQUENCY,
+        tracks: AbstractTrackCoherence | None = None,
+        quadrature: SpectralQuadrature = SpectralQuadrature(),
+    ):
+        if (road_class is None) == (roughness is None):
+            raise ValueError("Give exactly one of `road_class` (a letter A to H) or `roughness`.")
+        if road_class is not None:
+            roughness = iso8608_roughness(road_class)  # raises for an unknown class
+            road_class = str(road_class).upper()
+        if tracks is not None and not isinstance(tracks, AbstractTrackCoherence):
+            raise ValueError(
+                "`tracks` must be None (one track) or an AbstractTrackCoherence such as "
+                f"IdenticalTracks(); got {tracks!r}."
+            )
+        if not isinstance(quadrature, SpectralQuadrature):
+            raise ValueError(f"quadrature must be a SpectralQuadrature, got {quadrature!r}")
+        self.roughness = as_float(roughness)
+        self.waviness = as_float(waviness)
+        self.min_spatial_frequency = as_float(min_spatial_frequency)
+        self.max_spatial_frequency = as_float(max_spatial_frequency)
+        self.tracks = tracks
+        self.quadrature = quadrature
+        self.road_class = road_class
+        for name in ("roughness", "waviness", "min_spatial_frequency", "max_spatial_frequency"):
+            value = getattr(self, name)
+            if value.shape != ():
+                raise ValueError(f"ISO8608Road `{name}` must be a scalar, got shape {value.shape}")
+        if is_concrete(self.roughness, self.waviness):
+            if not (np.isfinite(float(self.roughness)) and float(self.roughness) > 0):
+                raise ValueError(_FAULTS["roughness"])
+            if not (np.isfinite(float(self.waviness)) and float(self.waviness) >= 0):
+                raise ValueError(_FAULTS["roughness"])
+        if is_concrete(self.min_spatial_frequency, self.max_spatial_frequency):
+            low, high = float(self.min_spatial_frequency), float(self.max_spatial_frequency)
+            if not (0 < low < high < np.inf):
+                raise ValueError(_FAULTS["band"])
+
+    @property
+    def label(self) -> str:
+        """`"class C"`, or the roughness for a road given by `roughness`."""
+        if self.road_class is not None:
+            return f"class {self.road_class}"
+        return f"G_d(n0) = {float(self.roughness):.3g} m^3"
+
+    def ride_metrics(
+        self, vehicle, speed: Float[ArrayLike, ""], *, wheelbase=None, return_psd: bool = False
+    ):
+        """[`bgjax.spectral_ride_metrics`][] of `vehicle` on this road at `speed` [m/s]."""
+        return spectral_ride_metrics(
+            vehicle,
+            speed,
+            roughness=self.roughness,
+            waviness=self.waviness,
+            min_spatial_frequency=self.min_spatial_frequency,
+            max_spatial_frequency=self.max_spatial_frequency,
+            tracks=self.tracks,
+            wheelbase=wheelbase,
+            quadrature=self.quadrature,
+            return_psd=return_psd,
+        )
+
+    def profile(self, key, *, length: float, spacing: float) -> RoadProfile:
+        """One realisation of this road, [`bgjax.iso8608_profile`][] with its spectrum: for a
+        time-domain evaluation. ISO 8608's default band is narrowed to what the record
+        resolves, as `iso8608_profile` does; another band must be resolved by the record."""
+        return iso8608_profile(
+            key,
+            length=length,
+            spacing=spacing,
+            roughness=self.roughness,
+            waviness=self.waviness,
+            min_spatial_frequency=_unless(
+                self.min_spatial_frequency, ISO8608_MIN_SPATIAL_FREQUENCY
+            ),
+            max_spatial_frequency=_unless(
+                self.max_spatial_frequency, ISO8608_MAX_SPATIAL_FREQUENCY
+            ),
+            tracks=self.tracks,
+        )
+
+
+def _unless(value, default):
+    """`None` for ISO 8608's own band end (`iso8608_profile` narrows it to what the record
+    resolves), else the value."""
+    value = float(value)
+    return None if value == default else value
