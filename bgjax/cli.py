@@ -1,6 +1,7 @@
 """The `bgjax` command: a thin face over the library's layers."""
 
 import argparse
+import contextlib
 import os
 import sys
 
@@ -567,31 +568,26 @@ def design_command(args: argparse.Namespace) -> int:
             f"--vehicle {args.vehicle}: design works on the linear models "
             "(QuarterCar, HalfCar, FullCar), not on a NonlinearHalfCar"
         )
-    classes = [c.strip().upper() for c in args.road_classes.split(",") if c.strip()]
-    if not classes or any(len(c) != 1 or c not in "ABCDEFGH" for c in classes):
-        raise _UsageError(
-            f"--road-classes must be ISO 8608 classes A to H, comma-separated, "
-            f"got {args.road_classes!r}"
-        )
-    try:
-        speeds = [float(v) for v in args.speeds.split(",")]
-    except ValueError:
-        raise _UsageError(
-            f"--speeds must be comma-separated numbers [m/s], got {args.speeds!r}"
-        ) from None
+    classes = _road_classes(args.road_classes, "--road-classes")
+    speeds = _parse_speeds(args.speeds)
     free = _parse_free(args.free or _DEFAULT_FREE[model_name])
     _check_free(vehicle, model_name, free, "--free")
     bgjax.ParameterSpace(vehicle, free)
-    roads = [
-        bgjax.iso8608_profile(
-            jax.random.key(i),
-            length=args.road_length,
-            spacing=0.05,
-            road_class=c,
-            tracks=bgjax.IndependentTracks(),
-        )
-        for i, c in enumerate(classes)
-    ]
+    physical = {}
+    if args.max_static_sag > 0:
+        physical["static_sag"] = args.max_static_sag
+    if args.bounce_frequency.strip().lower() not in ("", "off", "none"):
+        physical["body_bounce_frequency"] = _parse_range(args.bounce_frequency)
+    spectra = [bgjax.ISO8608Road(c, tracks=bgjax.IndependentTracks()) for c in classes]
+    if args.evaluation == "spectral":
+        roads = spectra
+    else:  # one realisation of each road, simulated
+        if not args.road_length > 0:
+            raise _UsageError(f"--road-length must be positive [m], got {args.road_length}")
+        roads = [
+            road.profile(jax.random.key(i), length=args.road_length, spacing=0.05)
+            for i, road in enumerate(spectra)
+        ]
     # the rear wheels follow the front ones over the vehicle's own wheelbase
     wheelbase = float(vehicle.a + vehicle.b) if isinstance(vehicle, bgjax.FullCar) else None
     kw = dict(
@@ -600,6 +596,7 @@ def design_command(args: argparse.Namespace) -> int:
         steps=args.steps,
         road_labels=[f"class {c}" for c in classes],
         wheelbase=wheelbase,
+        physical_limits=physical,
     )
     result = bgjax.design(vehicle, roads, speeds, progress=True, **kw)
     print(result.format_table())
@@ -614,12 +611,197 @@ def design_command(args: argparse.Namespace) -> int:
             **kw,
         )
         print(front.format_table())
-    extra = {"model": model_name, "road_classes": classes, "speeds": speeds}
+    extra = {"model": model_name, "road_classes": classes, "speeds": speeds,
+             "evaluation": args.evaluation}  # fmt: skip
+    if args.evaluation == "time":
+        extra["road_length"] = args.road_length
     if args.vehicle is not None:
         extra["vehicle"] = str(args.vehicle)
     bgjax.write_design_report(out, result, front, force=args.force, extra=extra)
     print(f"report written to {out}/")
     return 0 if result.satisfied else 1
+
+
+def _road_classes(text: str, option: str) -> list[str]:
+    classes = [c.strip().upper() for c in text.split(",") if c.strip()]
+    if not classes or any(len(c) != 1 or c not in "ABCDEFGH" for c in classes):
+        raise _UsageError(
+            f"{option} must be ISO 8608 classes A to H, comma-separated, got {text!r}"
+        )
+    return classes
+
+
+def _parse_speeds(text: str) -> list[float]:
+    """`10,20,30` or `FROM:TO:COUNT` (e.g. `10:40:7`) [m/s], each finite and positive."""
+    try:
+        if ":" in text:
+            lo, hi, count = text.split(":")
+            if int(count) < 1 or float(count) != int(count):
+                raise ValueError
+            speeds = np.linspace(float(lo), float(hi), int(count)).tolist()
+        else:
+            speeds = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise _UsageError(
+            f"--speeds must be comma-separated numbers or FROM:TO:COUNT [m/s], got {text!r}"
+        ) from None
+    bad = [v for v in speeds if not (np.isfinite(v) and v > 0)]
+    if bad:
+        raise _UsageError(f"--speeds must be positive [m/s], got {', '.join(map(str, bad))}")
+    return speeds
+
+
+def _parse_range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise _UsageError(f"--bounce-frequency must read LO:HI [Hz], got {text!r}") from None
+    if not (0 < lo < hi < np.inf):
+        raise _UsageError(f"--bounce-frequency must satisfy 0 < LO < HI [Hz], got {text!r}")
+    return lo, hi
+
+
+_TRACKS = {"independent": "IndependentTracks", "identical": "IdenticalTracks"}
+
+
+def ride_command(args: argparse.Namespace) -> int:
+    """Spectral ride metrics of a vehicle on an ISO 8608 road at several speeds, with
+    transmissibility and Wk-weighted PSD plots."""
+    _enable_x64()
+    import json
+    from pathlib import Path
+
+    import jax
+    import jax.numpy as jnp
+
+    import bgjax
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise _UsageError(f"output folder {out} exists; pass --force to replace it")
+    vehicle, model_name = _start_vehicle(args, "full-car")
+    if isinstance(vehicle, bgjax.NonlinearHalfCar):
+        raise _UsageError(
+            f"--vehicle {args.vehicle}: ride works on the linear models (QuarterCar, HalfCar, "
+            "FullCar), not on a NonlinearHalfCar"
+        )
+    if "," in args.road_class:
+        raise _UsageError(f"--road-class takes one ISO 8608 class, got {args.road_class!r}")
+    road_class = _road_classes(args.road_class, "--road-class")[0]
+    speeds = _parse_speeds(args.speeds)
+    road = bgjax.ISO8608Road(road_class, tracks=getattr(bgjax, _TRACKS[args.tracks])())
+    # checked once, eagerly (a clear error for an unstable vehicle); then one vmapped call
+    bgjax.spectral_ride_metrics(vehicle, speeds[0], road_class=road_class, tracks=road.tracks)
+    fine = bgjax.SpectralQuadrature(panels=96, order=4)  # for the PSD plot only
+    plotted = bgjax.ISO8608Road(road_class, tracks=road.tracks, quadrature=fine)
+    v = jnp.asarray(speeds)
+    metrics = jax.jit(jax.vmap(lambda s: road.ride_metrics(vehicle, s)))(v)
+    _, spectra = jax.jit(jax.vmap(lambda s: plotted.ride_metrics(vehicle, s, return_psd=True)))(v)
+    order = ("comfort_wk", "_acceleration_rms", "working_space_rms", "tyre_load_ratio")
+    rank = lambda n: next(i for i, key in enumerate(order) if key in n)  # noqa: E731
+    metrics = {k: np.asarray(metrics[k]) for k in sorted(metrics, key=rank)}
+    names = list(metrics)
+    head = ["speed [m/s]"] + names
+    rows = [[f"{s:.4g}"] + [f"{metrics[n][i]:.5g}" for n in names] for i, s in enumerate(speeds)]
+    widths = [max(len(str(r[j])) for r in [head] + rows) for j in range(len(head))]
+    table = "\n".join("  ".join(str(c).rjust(w) for c, w in zip(r, widths)) for r in [head] + rows)
+    title = (
+        f"{type(vehicle).__name__} on an ISO 8608 class {road_class} road "
+        f"({args.tracks} tracks): spectral ride metrics (exact expectations)"
+    )
+    print(title)
+    print(table)
+    model = vehicle.linear_model()
+    body = [n for n in ("heave_acceleration", "roll_acceleration", "pitch_acceleration")
+            if n in model.output_names] or ["sprung_acceleration"]  # fmt: skip
+    frequencies = np.geomspace(0.1, 50.0, 600)
+    response = np.asarray(
+        bgjax.frequency_response(
+            vehicle, frequencies, inputs=model.road_inputs, outputs=tuple(body)
+        )
+    )
+    with _fresh_folder(out) as tmp:
+        _plot_transmissibility(tmp / "transmissibility.png", frequencies, response, body,
+                               model.road_inputs, type(vehicle).__name__)  # fmt: skip
+        _plot_wk_psd(tmp / "wk_psd.png", spectra, speeds, road_class)
+        record = {
+            "model": model_name,
+            "road_class": road_class,
+            "tracks": args.tracks,
+            "speeds": speeds,
+            "metrics": {k: x.tolist() for k, x in metrics.items()},
+        }
+        if args.vehicle is not None:
+            record["vehicle"] = str(args.vehicle)
+        (tmp / "ride.json").write_text(json.dumps(record, indent=2) + "\n")
+        (tmp / "table.txt").write_text(title + "\n" + table + "\n")
+    print(f"report written to {out}/ (ride.json, table.txt, transmissibility.png, wk_psd.png)")
+    return 0
+
+
+@contextlib.contextmanager
+def _fresh_folder(out):
+    """A new folder beside `out` to write into, which replaces `out` when the block ends
+    without an error (and is removed when it raises)."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
+
+
+def _plot_transmissibility(path, frequencies, response, body, inputs, vehicle_name):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(body), 1, figsize=(7, 2.6 * len(body) + 0.6), sharex=True,
+                             squeeze=False)  # fmt: skip
+    for row, name in enumerate(body):
+        ax = axes[row, 0]
+        for col, wheel in enumerate(inputs):
+            ax.loglog(frequencies, np.abs(response[:, row, col]), lw=1.0, label=wheel)
+        unit = "(rad/s²)/m" if name.startswith(("roll", "pitch")) else "(m/s²)/m"
+        ax.set_ylabel(f"|{name.replace('_acceleration', '')}| [{unit}]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    axes[0, 0].set_title(f"{vehicle_name}: body acceleration per road height under each wheel",
+                         fontsize=10)  # fmt: skip
+    axes[-1, 0].set_xlabel("frequency [Hz]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_wk_psd(path, spectra, speeds, road_class):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f, psd = np.asarray(spectra.frequencies), np.asarray(spectra.psd[..., 0])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, speed in enumerate(speeds):
+        ax.loglog(f[i], psd[i], lw=1.0, label=f"{speed:.3g} m/s")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("Wk-weighted body acceleration PSD [(m/s²)²/Hz]")
+    ax.set_title(f"ISO 8608 class {road_class}: Wk-weighted vertical acceleration", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def vehicle_command(args: argparse.Namespace) -> int:
@@ -835,17 +1017,46 @@ def main(argv: list[str] | None = None) -> int:
         help="vehicle file (JSON or TOML) to start from, instead of the example car of --model",
     )
     p.add_argument("--free", default=None, help="comma-separated parameters (with lo:hi)")
-    p.add_argument("--road-classes", default="B,C,D", help="ISO 8608 classes, e.g. B,C,D")
-    p.add_argument("--road-length", type=float, default=100.0, help="metres per road")
-    p.add_argument("--speeds", default="10,20,30", help="m/s, comma-separated")
+    p.add_argument(
+        "--road-classes",
+        default="B,C",
+        help="ISO 8608 classes, e.g. B,C (default; class D at 20-30 m/s exceeds a tyre-load "
+        "ratio of 0.3 for any passive setting of the example cars)",
+    )
+    p.add_argument(
+        "--evaluation",
+        choices=("spectral", "time"),
+        default="spectral",
+        help="spectral (default): the roads' exact expected metrics from their ISO 8608 "
+        "spectrum; time: simulate one --road-length realisation of each road",
+    )
+    p.add_argument(
+        "--road-length", type=float, default=100.0, help="--evaluation time: metres per road"
+    )
+    p.add_argument("--speeds", default="10,20,30", help="m/s, comma-separated or FROM:TO:COUNT")
     p.add_argument(
         "--max-working-space",
         type=float,
-        default=0.012,
-        help="RMS suspension working space limit [m]",
+        default=0.015,
+        help="RMS suspension working space limit [m] on every road and speed (default 0.015: "
+        "3 sigma within 45 mm)",
     )
     p.add_argument(
-        "--max-tyre-load", type=float, default=0.3, help="dynamic tyre load RMS / static load limit"
+        "--max-tyre-load",
+        type=float,
+        default=0.3,
+        help="dynamic tyre load RMS / static load limit on every road and speed (default 0.3)",
+    )
+    p.add_argument(
+        "--max-static-sag",
+        type=float,
+        default=0.2,
+        help="physical limit: static suspension deflection under gravity [m] (default 0.2; 0: off)",
+    )
+    p.add_argument(
+        "--bounce-frequency",
+        default="1.0:2.0",
+        help="physical limit: body bounce frequency range LO:HI [Hz] (default 1.0:2.0; off)",
     )
     p.add_argument("--steps", type=int, default=200)
     p.add_argument(
@@ -857,6 +1068,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="bgjax-design")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=design_command)
+    p = sub.add_parser(
+        "ride",
+        parents=[common],
+        help="spectral ride metrics on an ISO 8608 road over speeds, with transmissibility plots",
+    )
+    p.add_argument(
+        "--model",
+        choices=sorted(_MODELS),
+        default=None,
+        help="default: the --vehicle file's model, else full-car",
+    )
+    p.add_argument("--vehicle", default=None, help="vehicle file (JSON or TOML)")
+    p.add_argument("--road-class", default="C", help="ISO 8608 class A to H (default C)")
+    p.add_argument(
+        "--speeds",
+        default="10:40:7",
+        help="m/s: FROM:TO:COUNT or comma-separated (default 10:40:7)",
+    )
+    p.add_argument(
+        "--tracks",
+        choices=sorted(_TRACKS),
+        default="independent",
+        help="left and right wheel tracks: independent (default) or identical",
+    )
+    p.add_argument("--out", default="bgjax-ride", help="output folder (default: bgjax-ride)")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.set_defaults(func=ride_command)
     p = sub.add_parser(
         "vehicle",
         parents=[common],
