@@ -202,8 +202,16 @@ def test_assembly_guard_stops_at_the_boundary():
         )
     ]
     guard = AssemblyGuard(tolerance=0.5)
+    # Without the physical limits (on by default), whose sag limit would stop it first.
     result = design(
-        half, roads, [15.0], free=["alpha"], steps=40, assembly=guard, optimiser=optax.adam(0.1)
+        half,
+        roads,
+        [15.0],
+        free=["alpha"],
+        steps=40,
+        assembly=guard,
+        optimiser=optax.adam(0.1),
+        physical_limits={},
     )
     alpha = float(result.vehicle.alpha)
     assert np.all(result.history["lowest_margin"] > 0)
