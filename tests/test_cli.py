@@ -40,26 +40,67 @@ def test_fit_without_data_fits_the_shipped_sample(tmp_path, capsys):
     assert (out / "result.json").read_bytes() == before
 
 
-def test_design_command_writes_its_report(tmp_path):
+def test_design_with_its_defaults_makes_a_better_car_within_every_limit(tmp_path, capsys):
     out = tmp_path / "design"
-    rc = main(
-        [
-            "design",
-            "--road-length",
-            "20",
-            "--speeds",
-            "10,20",
-            "--road-classes",
-            "C",
-            "--steps",
-            "5",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc in (0, 1)  # 1: limits not yet met after five steps, which the table says
-    assert (out / "design.json").stat().st_size > 0 and (out / "table.txt").exists()
+    assert main(["design", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "VIOLATED" not in text and "infeasible" not in text
+    record = json.loads((out / "design.json").read_text())
+    design = record["design"]
+    assert record["evaluation"] == "spectral" and design["satisfied"]
+    assert design["comfort"] < 0.95 * design["start_comfort"]
+    limits = design["constraints"]
+    assert set(limits) == {
+        "working_space_rms",
+        "tyre_load_ratio",
+        "static_sag",
+        "body_bounce_frequency",
+    }
+    assert all(c["satisfied"] for c in limits.values())
+    assert limits["static_sag"]["worst"] <= 0.2 * 1.001  # the spring is not 655 N/m
+    assert 1.0 <= limits["body_bounce_frequency"]["worst"] <= 2.0
+    assert (out / "table.txt").exists() and (out / "history.png").stat().st_size > 0
     assert main(["design", "--out", str(out)]) == 2  # never replaced without --force
+
+
+def test_ride_prints_the_spectral_metrics_per_speed_and_plots(tmp_path, capsys):
+    import bgjax
+
+    out = tmp_path / "ride"
+    argv = ["ride", "--road-class", "C", "--speeds", "10:40:7", "--out", str(out)]
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    head = lines[1].split()
+    assert head[:3] == ["speed", "[m/s]", "comfort_wk"]
+    rows = [line.split() for line in lines[2:9]]
+    assert [float(r[0]) for r in rows] == [10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0]
+    exact = bgjax.spectral_ride_metrics(
+        bgjax.example_full_car(), 20.0, road_class="C", tracks=bgjax.IndependentTracks()
+    )
+    np.testing.assert_allclose(float(rows[2][1]), float(exact["comfort_wk"]), rtol=1e-4)
+    record = json.loads((out / "ride.json").read_text())
+    np.testing.assert_allclose(
+        record["metrics"]["tyre_load_ratio_RL"][2], exact["tyre_load_ratio_RL"], rtol=1e-10
+    )
+    for name in ("transmissibility.png", "wk_psd.png", "table.txt"):
+        assert (out / name).stat().st_size > 0
+    assert main(argv) == 2  # never replaced without --force
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ride"]  # no temporaries left
+
+
+def test_ride_and_design_input_errors_are_one_line(tmp_path, capsys):
+    cases = [
+        (["ride", "--speeds", "0:30:4"], "--speeds must be positive"),
+        (["ride", "--speeds", "10:x:3"], "--speeds must be comma-separated numbers or FROM:TO"),
+        (["ride", "--road-class", "Z"], "--road-class must be ISO 8608 classes A to H"),
+        (["ride", "--road-class", "B,C"], "--road-class takes one ISO 8608 class"),
+        (["design", "--speeds=-10,20"], "--speeds must be positive"),
+        (["design", "--bounce-frequency", "2:1"], "--bounce-frequency must satisfy"),
+        (["design", "--road-classes", "C,Q"], "--road-classes must be ISO 8608 classes"),
+    ]
+    for argv, words in cases:
+        line = _user_error(capsys, tmp_path, argv)
+        assert words in line, line
 
 
 # ---------------------------------------------------------------------------------------------

@@ -125,8 +125,8 @@ def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(designed
     assert set(best["parameters"]) == {"k_s", "b_s"}
     # A grid over the spring and damper (within the sag limit) finds the same minimum of the
     # worst run (class C at 30 m/s) to the grid's resolution, and no lower one.
-    k = np.geomspace(320.0 * G / 0.2, 60000.0, 31)
-    b = np.geomspace(300.0, 8000.0, 41)
+    k = np.geomspace(320.0 * G / 0.2, 60000.0, 41)
+    b = np.geomspace(300.0, 8000.0, 61)
     kk, bb = (x.ravel() for x in np.meshgrid(k, b, indexing="ij"))
 
     @jax.jit
