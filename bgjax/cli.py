@@ -1044,8 +1044,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--max-tyre-load",
         type=float,
-        default=0.3,
-        help="dynamic tyre load RMS / static load limit on every road and speed (default 0.3)",
+        default=1.0 / 3.0,
+        help="dynamic tyre load RMS / static load limit on every road and speed (default 1/3: "
+        "the wheel lifts off at 3 sigma)",
     )
     p.add_argument(
         "--max-static-sag",

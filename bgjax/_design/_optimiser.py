@@ -173,8 +173,9 @@ def _optimise(
     guard: AssemblyGuard,
     progress,
 ):
-    """Optimise `len(weights)` designs at once (`weights`: `(n, 2)` comfort and road-holding
-    weights), all from the problem's start design.
+    """Optimise `len(weights)` designs at once, all from the problem's start design
+    (`weights`: one [`design_row`][] per design: comfort and road-holding weights, a weight
+    per limit on its smooth worst value, and the mask of enforced constraints).
 
     One compiled function does everything: the step, and (called once more at the start and
     at the end, its update discarded) the evaluation of the start and the final designs. It
