@@ -312,7 +312,7 @@ def test_bad_inputs_give_clear_errors(car, roads):
         pareto_front(car, roads, SPEEDS, weights=[0.0, 1.5], **kw)
     with pytest.raises(ValueError, match="road has 2 wheels"):
         design(car, roads, SPEEDS, layout="roll_half_car", **kw)
-    with pytest.raises(ValueError, match="non-empty list of bgjax.RoadProfile"):
+    with pytest.raises(ValueError, match="non-empty list of bgjax.ISO8608Road"):
         design(car, [], SPEEDS, **kw)
     with pytest.raises(ValueError, match="start design is not assemblable"):
         design(
