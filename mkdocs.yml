@@ -100,3 +100,4 @@ nav:
       - notebooks/03_identification.ipynb
       - notebooks/04_design.ipynb
       - notebooks/05_geometry_design.ipynb
+      - notebooks/06_spectral_ride.ipynb

@@ -202,8 +202,16 @@ def test_assembly_guard_stops_at_the_boundary():
         )
     ]
     guard = AssemblyGuard(tolerance=0.5)
+    # Without the physical limits (on by default), whose sag limit would stop it first.
     result = design(
-        half, roads, [15.0], free=["alpha"], steps=40, assembly=guard, optimiser=optax.adam(0.1)
+        half,
+        roads,
+        [15.0],
+        free=["alpha"],
+        steps=40,
+        assembly=guard,
+        optimiser=optax.adam(0.1),
+        physical_limits={},
     )
     alpha = float(result.vehicle.alpha)
     assert np.all(result.history["lowest_margin"] > 0)
@@ -304,7 +312,7 @@ def test_bad_inputs_give_clear_errors(car, roads):
         pareto_front(car, roads, SPEEDS, weights=[0.0, 1.5], **kw)
     with pytest.raises(ValueError, match="road has 2 wheels"):
         design(car, roads, SPEEDS, layout="roll_half_car", **kw)
-    with pytest.raises(ValueError, match="non-empty list of bgjax.RoadProfile"):
+    with pytest.raises(ValueError, match="non-empty list of bgjax.ISO8608Road"):
         design(car, [], SPEEDS, **kw)
     with pytest.raises(ValueError, match="start design is not assemblable"):
         design(
