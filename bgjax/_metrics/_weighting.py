@@ -192,6 +192,64 @@ class FrequencyWeighting(eqx.Module):
         return poles, numerator / jnp.prod(others, axis=1)
 
 
+    def sections(self):
+        """The cascade as second-order sections `(b2, b1, b0, ω, Q)`, each
+        `(b2 s² + b1 s + b0) / (s² + (ω/Q) s + ω²)`, in cascade order (high pass, low pass,
+        transition, step); the gain `K` is not in them."""
+        w1 = 2.0 * jnp.pi * self.high_pass_hz
+        w2 = 2.0 * jnp.pi * self.low_pass_hz
+        q = jnp.asarray(_BUTTERWORTH_Q)
+        one, zero = jnp.ones_like(w1), jnp.zeros_like(w1)
+        out = [(one, zero, zero, w1, q), (zero, zero, w2**2, w2, q)]
+        if self.transition_hz is not None:
+            w4 = 2.0 * jnp.pi * self.transition_hz
+            # (1 + s/ω3)·ω4² / (s² + (ω4/Q4) s + ω4²); no zero: ω4² / (...)
+            b1 = zero if self.transition_zero_hz is None else w4**2 / (
+                2.0 * jnp.pi * self.transition_zero_hz
+            )
+            out.append((zero, b1, w4**2, w4, self.transition_q))
+        if self.step_zero_hz is not None:
+            w5 = 2.0 * jnp.pi * self.step_zero_hz
+            w6 = 2.0 * jnp.pi * self.step_pole_hz
+            # (ω5/ω6)²·(1 + s/(Q5 ω5) + (s/ω5)²)/(1 + s/(Q6 ω6) + (s/ω6)²), monic over monic
+            out.append((one, w5 / self.step_zero_q, w5**2, w6, self.step_pole_q))
+        return out
+
+    def state_space(self):
+        """The analog weighting as a real state-space system `(A, B, C, D)`,
+        `ẇ = A w + B a`, `a_w = C w + D a`: the second-order sections in series, each in
+        states scaled by its own frequency (`ξ`, `ξ̇/ω` for `ξ = ω²/(s² + (ω/Q)s + ω²)·input`),
+        so that every entry is of the order of the section's `ω` and the matrices stay well
+        conditioned across the weighting's 0.08–100 Hz. Exact (no approximation): the
+        transfer function `C (sI − A)⁻¹ B + D` is `W(s)` of [`weighting_response`][].
+
+        Discretise it with [`bgjax.foh_discretisation`][] for a record that is linear between
+        samples: the recursion then computes what [`frequency_weighted_acceleration`][]
+        computes by FFT, to round-off (both start at rest at the first sample).
+
+        **Returns:** `(A, B, C, D)` of shapes `(n, n)`, `(n, 1)`, `(1, n)`, `(1, 1)`, with
+        `n = 2·(number of sections)` (8 for `"Wk"`, 6 for `"Wd"`).
+        """
+        a = b = c = d = None
+        for b2, b1, b0, w, q in self.sections():
+            # x1 = ξ, x2 = ξ̇/ω: ẋ1 = ω x2, ẋ2 = −ω x1 − (ω/Q) x2 + ω u;
+            # y = (N(s)/ω²) ξ = (b0/ω² − b2) x1 + (b1/ω − b2/Q) x2 + b2 u.
+            a_s = jnp.stack([jnp.stack([0.0 * w, w]), jnp.stack([-w, -w / q])])
+            b_s = jnp.stack([0.0 * w, w])[:, None]
+            c_s = jnp.stack([b0 / w**2 - b2, b1 / w - b2 / q])[None, :]
+            d_s = b2.reshape(1, 1)
+            if a is None:
+                a, b, c, d = a_s, b_s, c_s, d_s
+                continue
+            # this section after the cascade so far: its input is the cascade's output
+            n, m = a.shape[0], a_s.shape[0]
+            a = jnp.block([[a, jnp.zeros((n, m), a.dtype)], [b_s @ c, a_s]])
+            b = jnp.concatenate([b, b_s @ d])
+            c = jnp.concatenate([d_s @ c, c_s], axis=1)
+            d = d_s @ d
+        return a, b, self.gain * c, self.gain * d
+
+
 def iso2631_weighting(name: str) -> FrequencyWeighting:
     """The ISO 2631-1:1997 frequency weighting `name`, with the constants of Table A.1.
 

@@ -1,10 +1,14 @@
 """Batched sweeps over parameter sets × roads × speeds, chunked, sharded and with progress.
 
-One member of a sweep builds a vehicle from its parameter set, turns its road and speed into
-wheel inputs, simulates and reduces the ride to scalar metrics, all inside one jitted, vmapped
-function. Members are processed in chunks of fixed size (so memory holds one chunk's
-trajectories, never the whole sweep's, and one compilation serves every chunk); a chunk is
-split over the available JAX devices with `jax.sharding` when there are several.
+One member of a sweep builds a vehicle from its parameter set and reduces its ride over its
+road at its speed to scalar metrics, all inside one jitted, vmapped function. With the default
+metrics ([`ride_metrics`][]) and a linear vehicle the member streams: the metrics are reduced
+inside the time recursion, the Wk weighting filter's states beside the car's, the wheel
+inputs interpolated from the road in blocks (`_streaming`), so a member holds `O(states)`,
+not its trajectory. Other metrics take the trajectory route: wheel inputs, a full
+[`bgjax.simulate`][], then the metrics function on the result. Members are processed in
+chunks of fixed size (one compilation serves every chunk); a chunk is split over the
+available JAX devices with `jax.sharding` when there are several.
 """
 
 import csv
@@ -20,10 +24,12 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._metrics import dynamic_tyre_load, suspension_working_space, weighted_rms
-from .._models import static_tyre_loads
+from .._models import LinearRideModel, NonlinearHalfCar, static_tyre_loads
 from .._roads import RoadProfile, wheel_inputs
+from .._roads._profile import _LAYOUTS
 from ._lti import SimulationResult
 from ._simulate import simulate
+from ._streaming import ride_channels, streaming_ride_metrics
 
 __all__ = ["SweepResult", "ride_metrics", "stack_profiles", "sweep"]
 
@@ -37,19 +43,14 @@ def ride_metrics(vehicle, result: SimulationResult) -> dict[str, jax.Array]:
     - per tyre `tyre_load_ratio_<c>`: dynamic tyre load RMS over the static load.
     """
     dt = result.ts[1] - result.ts[0]
-    names = result.output_names
-    body = "heave_acceleration" if "heave_acceleration" in names else "sprung_acceleration"
+    body, deflections, tyres = ride_channels(result.output_names)
     out = {"comfort_wk": weighted_rms(result[body], dt, "Wk")}
     static = static_tyre_loads(vehicle)
-    tyre_channels = [n for n in names if n.startswith("tyre_load")]
-    for name in names:
-        if name.startswith("suspension_deflection"):
-            suffix = name[len("suspension_deflection") :]
-            sws = suspension_working_space(result[name])
-            out[f"working_space_rms{suffix}"] = sws.rms
-            out[f"working_space_peak{suffix}"] = sws.peak
-    for i, name in enumerate(tyre_channels):
-        suffix = name[len("tyre_load") :]
+    for name, suffix in deflections:
+        sws = suspension_working_space(result[name])
+        out[f"working_space_rms{suffix}"] = sws.rms
+        out[f"working_space_peak{suffix}"] = sws.peak
+    for i, (name, suffix) in enumerate(tyres):
         out[f"tyre_load_ratio{suffix}"] = dynamic_tyre_load(result[name] + static[i], static[i])
     return out
 
@@ -174,6 +175,26 @@ def _valid_sets(build, params):
     return jax.vmap(lambda p: _value_checks_pass(build(p)))(params)
 
 
+_STREAMING_OPTIONS = {"throw", "method", "scan"}
+
+
+def _streams(build, params, metrics, options) -> tuple[bool, str]:
+    """Whether the members can stream (and why not)."""
+    if metrics is not ride_metrics:
+        return False, "the metrics are not bgjax.ride_metrics"
+    if set(options) - _STREAMING_OPTIONS or options.get("method", "auto") not in (
+        "auto",
+        "exact",
+    ):
+        return False, f"simulate_options {sorted(set(options) - {'throw'})} need the trajectory"
+    vehicle = eqx.filter_eval_shape(build, jax.tree.map(lambda x: x[0], params))
+    if isinstance(vehicle, NonlinearHalfCar):
+        return False, "the nonlinear-geometry half car has no exact linear recursion"
+    if not (isinstance(vehicle, LinearRideModel) or hasattr(vehicle, "linear_model")):
+        return False, f"a {type(vehicle).__name__} has no linear_model()"
+    return True, ""
+
+
 def sweep(
     build: Callable[[Mapping[str, jax.Array]], object],
     parameters: Mapping[str, jax.typing.ArrayLike],
@@ -188,6 +209,8 @@ def sweep(
     progress: bool = False,
     devices: Sequence[jax.Device] | None = None,
     simulate_options: Mapping | None = None,
+    streaming: bool | None = None,
+    block_size: int = 256,
 ) -> SweepResult:
     """Simulate every combination of parameter set × road × speed and reduce each to metrics.
 
@@ -197,17 +220,25 @@ def sweep(
     - `parameters`: name → array whose leading axis enumerates the parameter sets.
     - `roads`: a list of [`bgjax.RoadProfile`][]s of equal grids, or one profile stacked with
       [`bgjax.stack_profiles`][].
-    - `speeds`: forward speeds [m/s]; each run samples its road at `spacing / speed`.
+    - `speeds`: forward speeds [m/s], positive; each run samples its road at
+      `spacing / speed`.
     - `layout`, `wheelbase`: as for [`bgjax.wheel_inputs`][].
     - `metrics`: `(vehicle, SimulationResult) -> dict of scalars`, default
       [`bgjax.ride_metrics`][].
-    - `chunk_size`: members per compiled call; memory holds one chunk's trajectories.
+    - `chunk_size`: members per compiled call.
     - `progress`: show a progress bar over chunks.
     - `devices`: split each chunk over these devices (default: all local devices; one device
       needs no sharding). For several hosts, call `jax.distributed.initialize()` first and pass
       `jax.devices()`: the same code shards over the global mesh.
     - `simulate_options`: keyword arguments for [`bgjax.simulate`][] (`throw` is always
       `False` here: failures are reported per member in `success`).
+    - `streaming`: reduce the metrics inside the time recursion (memory `O(states)` per
+      member, no trajectory): possible for the default [`bgjax.ride_metrics`][] of a linear
+      vehicle on the exact path. `None` (default): stream whenever possible; `False`: the
+      trajectory route (simulate, then `metrics`), which gives the same numbers to round-off;
+      `True`: stream or raise.
+    - `block_size`: when streaming, samples whose wheel inputs are interpolated from the road
+      at once (memory `O(chunk_size · block_size)`).
 
     A member whose parameter set the vehicle's value checks reject (a non-positive mass or
     stiffness, negative damping) or whose simulation fails has NaN metrics and
@@ -225,6 +256,10 @@ def sweep(
         )
     n_r = roads.elevation.shape[0]
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=float))
+    if speeds.ndim != 1:
+        raise ValueError(f"speeds must be a scalar or 1-D, got shape {speeds.shape}")
+    if not np.all(np.isfinite(np.asarray(speeds)) & (np.asarray(speeds) > 0)):
+        raise ValueError(f"speeds must be positive and finite, got {np.asarray(speeds)}")
     n_s = speeds.shape[0]
     labels = (
         tuple(road_labels) if road_labels is not None else tuple(f"road_{j}" for j in range(n_r))
@@ -235,6 +270,10 @@ def sweep(
     options["throw"] = False
     if chunk_size < 1:
         raise ValueError("chunk_size must be at least 1")
+    # The layout and wheelbase checked once, concretely, on the first road and speed.
+    wheel_inputs(
+        jax.tree.map(lambda x: x[0], roads), speeds[0], layout=layout, wheelbase=wheelbase
+    )
 
     # Invalid parameter sets (a non-positive stiffness, ...) would stop the whole compiled
     # chunk at the models' run-time checks: they are simulated with a valid stand-in set and
@@ -246,27 +285,45 @@ def sweep(
     stand_in = int(np.argmax(valid))
     valid_sets = jnp.asarray(valid)
 
-    def member(index):
+    can_stream, why_not = _streams(build, params, metrics, options)
+    if streaming and not can_stream:
+        raise ValueError(f"streaming=True, but the members cannot stream: {why_not}")
+    stream = can_stream if streaming is None else bool(streaming)
+    wheels = _LAYOUTS[layout]
+    n_tracks = roads.elevation.shape[-1]
+    tracks = tuple(min(track, n_tracks - 1) for _, track, _ in wheels)
+    behind = jnp.asarray([b for _, _, b in wheels]) * (0.0 if wheelbase is None else wheelbase)
+    n_times = roads.elevation.shape[1]
+
+    def member(index, params, roads, speeds, valid_sets):
         i, j, k = index // (n_r * n_s), (index // n_s) % n_r, index % n_s
         ok = valid_sets[i]
         i = jnp.where(ok, i, stand_in)
         vehicle = build(jax.tree.map(lambda x: x[i], params))
-        road = jax.tree.map(lambda x: x[j], roads)
-        inputs = wheel_inputs(road, speeds[k], layout=layout, wheelbase=wheelbase)
-        result = simulate(vehicle, inputs, **options)
-        result = eqx.tree_at(lambda r: r.success, result, result.success & ok)
-        # A failed member's trajectory may hold inf/NaN; the metrics' own input checks would
-        # then stop the whole chunk. Feed them zeros instead and mark the member NaN below.
-        clean = jnp.where(result.success, result.outputs, 0.0)
-        values = metrics(vehicle, eqx.tree_at(lambda r: r.outputs, result, clean))
+        if stream:
+            values, success = streaming_ride_metrics(
+                vehicle, roads.elevation, j, roads.spacing[j], speeds[k],
+                behind / roads.spacing[j], tracks=tracks, n_times=n_times, block=block_size,
+            )  # fmt: skip
+            success = success & ok
+        else:
+            road = jax.tree.map(lambda x: x[j], roads)
+            inputs = wheel_inputs(road, speeds[k], layout=layout, wheelbase=wheelbase)
+            result = simulate(vehicle, inputs, **options)
+            result = eqx.tree_at(lambda r: r.success, result, result.success & ok)
+            success = result.success
+            # A failed member's trajectory may hold inf/NaN; the metrics' own input checks
+            # would then stop the whole chunk. Feed them zeros instead and mark it NaN below.
+            clean = jnp.where(success, result.outputs, 0.0)
+            values = metrics(vehicle, eqx.tree_at(lambda r: r.outputs, result, clean))
         nan = jnp.asarray(jnp.nan)
-        values = {name: jnp.where(result.success, v, nan) for name, v in values.items()}
-        return values, result.success
+        values = {name: jnp.where(success, v, nan) for name, v in values.items()}
+        return values, success
 
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)
     chunk = max(n_dev, (min(chunk_size, n_p * n_r * n_s) + n_dev - 1) // n_dev * n_dev)
-    run_chunk = eqx.filter_jit(jax.vmap(member))
+    run_chunk = eqx.filter_jit(jax.vmap(member, in_axes=(0, None, None, None, None)))
     sharding = NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
 
     total = n_p * n_r * n_s
@@ -282,7 +339,7 @@ def sweep(
         index = jnp.asarray(index)
         if n_dev > 1:
             index = jax.device_put(index, sharding)
-        values, success = run_chunk(index)
+        values, success = run_chunk(index, params, roads, speeds, valid_sets)
         n_valid = min(chunk, total - start)
         collected.append({k: np.asarray(v)[:n_valid] for k, v in values.items()})
         ok.append(np.asarray(success)[:n_valid])

@@ -1,0 +1,203 @@
+"""Streaming ride metrics: the sweep's metrics reduced inside the time recursion.
+
+The trajectory route of a sweep member simulates the whole record (every state and output at
+every sample), then reduces it: ISO 2631-1 weighting by FFT, RMS and peaks. Here the same
+numbers come out of one recursion whose memory is `O(states)` per member:
+
+- **Augmented state.** The car's exact first-order-hold recursion (as [`bgjax.simulate`][])
+  carries beside it the states of the Wk weighting filter, discretised exactly for an input
+  that is linear between samples ([`bgjax.FrequencyWeighting.state_space`][] through
+  [`bgjax.foh_discretisation`][]): `w_{k+1} = Φ_w w_k + (Γ₁ − Γ₂)_w a_k + Γ₂_w a_{k+1}`
+  driven by the body acceleration samples `a_k`, from rest at the first sample. That is
+  exactly what the FFT route computes (its filter also starts at rest at the first sample
+  and sees the samples linearly interpolated), so the two agree to round-off, start
+  transient included: there is no start-up difference between them to correct for. Since
+  `a_{k+1} = C_a x_{k+1} + D_a u⁺_{k+1}` and `x_{k+1}` is linear in `x_k` and the step's
+  inputs, the filter's update folds into the same step matrix as the car's.
+- **One product per step.** Each step is `[x_{k+1}; w_{k+1}; y_k] = S [x_k; w_k; r_k]`, with
+  `r_k = (ẑ_k, ẑ_{k+1}, ẑ_{k+2})` the wheels' elevations at three samples (the slopes `ż0`
+  and the next sample's input are linear in them, folded into `S`), and `y_k` only the
+  channels the metrics reduce: the weighted acceleration, the suspension deflections and the
+  tyre loads. Sums of squares and the running peak of `|deflection|` are the carry.
+- **Inputs from the road inside the recursion.** The wheels' elevations are interpolated from
+  the (shared, unbatched) road grid in blocks of samples, never materialised per member: a
+  member holds one block of inputs at a time. Past the record's last sample the elevations
+  are extrapolated linearly, which reproduces [`bgjax.wheel_inputs`][]' repeated last slope
+  exactly where it is used (the last output) and only moves the state after the record.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from .._metrics._ride import _root
+from .._metrics._weighting import iso2631_weighting
+from .._models import static_tyre_loads
+from ._lti import foh_discretisation
+from ._simulate import linear_model_of
+
+__all__ = ["ride_channels", "streaming_ride_metrics"]
+
+
+def ride_channels(names: tuple[str, ...]):
+    """The channels [`bgjax.ride_metrics`][] reduces: `(body, deflections, tyres)`, the body
+    acceleration's name and `(name, suffix)` pairs of the suspension deflections and the tyre
+    loads, in model order."""
+    body = "heave_acceleration" if "heave_acceleration" in names else "sprung_acceleration"
+    if body not in names:
+        raise ValueError(f"no body acceleration channel for the ride metrics among {names}")
+    deflections = [
+        (n, n[len("suspension_deflection") :]) for n in names if n.startswith("suspension_deflection")
+    ]
+    tyres = [(n, n[len("tyre_load") :]) for n in names if n.startswith("tyre_load")]
+    return body, deflections, tyres
+
+
+def _elevations(elevation, road, samples, delta, tracks):
+    """Each wheel's elevation at the integer samples `samples` (the wheel `delta` grid
+    intervals behind the front axle, on its track), linear between grid points and the first
+    grid point's before the road starts: `jnp.interp` of [`bgjax.wheel_inputs`][] for the
+    default time step `spacing / speed`. `elevation` is every road's grid `(n_roads, N,
+    n_tracks)`, `road` this member's road."""
+    n = elevation.shape[1]
+    position = samples[:, None].astype(delta.dtype) - delta[None, :]
+    below = jnp.clip(jnp.floor(position), 0, n - 2)
+    fraction = jnp.clip(position - below, 0.0, 1.0)
+    below = below.astype(int)
+    track = jnp.asarray(tracks)[None, :]
+    low = elevation[road, below, track]
+    high = elevation[road, below + 1, track]
+    return low * (1.0 - fraction) + high * fraction
+
+
+def _extended_elevations(elevation, road, samples, delta, tracks, n_times):
+    """`ẑ_j`: the wheels' elevations at samples `j < n_times`, extrapolated linearly beyond
+    (`ẑ_j = z_{T−1} + (j − T + 1)(z_{T−1} − z_{T−2})`)."""
+    last = n_times - 1
+    clipped = jnp.minimum(samples, last)
+    beyond = jnp.maximum(samples - last, 0).astype(delta.dtype)[:, None]
+    z = _elevations(elevation, road, clipped, delta, tracks)
+    before = _elevations(elevation, road, jnp.maximum(clipped - 1, 0), delta, tracks)
+    return z + beyond * (z - before)
+
+
+def _step_matrix(vehicle, h, rows, weighting):
+    """`S` of `[x_{k+1}; w_{k+1}; y_k] = S [x_k; w_k; r_k]` (see the module notes), the
+    car's initial state's building blocks, and the sizes."""
+    lm = linear_model_of(vehicle)
+    a, b, c, d = lm.state_space()
+    n_q, _, n_f, n_r = lm.sizes
+    b, d = b[:, n_f:], d[:, n_f:]  # inputs [z0 (n_r), ż0 (n_r)]; no forces in a sweep
+    body, outputs = rows
+    phi, g1, g2 = foh_discretisation(a, b, h)
+    aw, bw, cw, dw = weighting.state_space()
+    aw, bw, cw, dw = (x.astype(a.dtype) for x in (aw, bw, cw, dw))
+    phi_w, gw1, gw2 = foh_discretisation(aw, bw, h)
+    eye, zero = jnp.eye(n_r, dtype=a.dtype), jnp.zeros((n_r, n_r), dtype=a.dtype)
+    # r = [ẑ_k, ẑ_{k+1}, ẑ_{k+2}]: u⁺_k = p0 r, u⁻_k = p1 r, u⁺_{k+1} = p2 r.
+    p0 = jnp.block([[eye, zero, zero], [-eye / h, eye / h, zero]])
+    p1 = jnp.block([[zero, eye, zero], [-eye / h, eye / h, zero]])
+    p2 = jnp.block([[zero, eye, zero], [zero, -eye / h, eye / h]])
+    g_r = (g1 - g2) @ p0 + g2 @ p1
+    c_a, d_a = c[body][None, :], d[body][None, :]
+    outputs = jnp.asarray(outputs, dtype=int)
+    c_o, d_o = c[outputs], d[outputs]
+    gw_start, gw_end = gw1 - gw2, gw2
+    n, n_w, n_o = a.shape[0], aw.shape[0], outputs.shape[0]
+    s = jnp.block(
+        [
+            [phi, jnp.zeros((n, n_w), a.dtype), g_r],
+            [gw_start @ c_a + gw_end @ c_a @ phi, phi_w,
+             gw_start @ d_a @ p0 + gw_end @ (c_a @ g_r + d_a @ p2)],
+            [dw @ c_a, cw, dw @ d_a @ p0],
+            [c_o, jnp.zeros((n_o, n_w), a.dtype), d_o @ p0],
+        ]
+    )  # fmt: skip
+    return s, lm, n, n_w
+
+
+def streaming_ride_metrics(
+    vehicle,
+    elevation,
+    road,
+    spacing,
+    speed,
+    delta,
+    *,
+    tracks: tuple[int, ...],
+    n_times: int,
+    block: int = 256,
+) -> tuple[dict[str, jax.Array], jax.Array]:
+    """The [`bgjax.ride_metrics`][] of one member, reduced inside the recursion.
+
+    **Arguments:**
+
+    - `vehicle`: a linear vehicle (or a [`bgjax.LinearRideModel`][]).
+    - `elevation`: every road's grid, `(n_roads, n_points, n_tracks)` (not batched).
+    - `road`: this member's road (an index into `elevation`); `spacing` its grid spacing [m].
+    - `speed`: forward speed [m/s]; the sample interval is `spacing / speed`.
+    - `delta`: per wheel, how many grid intervals it runs behind the front axle
+      (`wheelbase / spacing` for the rear wheels, 0 for the front ones).
+    - `tracks`: per wheel, its track (static).
+    - `n_times`: samples of the record (the road's grid points, as [`bgjax.wheel_inputs`][]).
+    - `block`: samples whose inputs are interpolated at once (memory `O(block)`).
+
+    **Returns:** `(metrics, success)`: the metrics of [`bgjax.ride_metrics`][] under the same
+    keys, and whether every reduced value and the final state are finite.
+    """
+    lm = linear_model_of(vehicle)
+    names = lm.output_names
+    n_r = lm.sizes[3]
+    if len(tracks) != n_r:
+        raise ValueError(
+            f"the wheel layout has {len(tracks)} wheels but the model has {n_r} road inputs "
+            f"{lm.road_inputs}: pick the matching wheel layout"
+        )
+    body, deflections, tyres = ride_channels(names)
+    rows = [names.index(n) for n, _ in deflections] + [names.index(n) for n, _ in tyres]
+    h = spacing / speed
+    s, lm, n, n_w = _step_matrix(vehicle, h, (names.index(body), rows), iso2631_weighting("Wk"))
+    n_x, n_def = n + n_w, len(deflections)
+
+    z0 = _elevations(elevation, road, jnp.zeros((1,), int), delta, tracks)[0]
+    _, _, k = lm.mbk()
+    _, k_road, _ = lm.input_matrices()
+    q0 = jnp.linalg.solve(k, k_road @ z0)
+    x0 = jnp.concatenate([q0, jnp.zeros_like(q0), jnp.zeros((n_w,), q0.dtype)])
+
+    s_t = s.T
+
+    def step(carry, r):
+        x, squares, peaks = carry
+        out = jnp.concatenate([x, r]) @ s_t
+        y = out[n_x:]
+        peaks = jnp.maximum(peaks, jnp.abs(y[1 : 1 + n_def]))
+        return (out[:n_x], squares + y * y, peaks), None
+
+    def run_block(carry, first, length):
+        samples = first + jnp.arange(length + 2)
+        z = _extended_elevations(elevation, road, samples, delta, tracks, n_times)
+        r = jnp.concatenate([z[:-2], z[1:-1], z[2:]], axis=1)
+        return jax.lax.scan(step, carry, r)[0]
+
+    block = max(1, min(int(block), n_times))
+    n_full, tail = divmod(n_times, block)
+    dtype = x0.dtype
+    carry = (x0, jnp.zeros((1 + len(rows),), dtype), jnp.zeros((n_def,), dtype))
+    carry = jax.lax.scan(
+        lambda c, first: (run_block(c, first, block), None), carry, block * jnp.arange(n_full)
+    )[0]
+    if tail:
+        carry = run_block(carry, n_full * block, tail)
+    x_end, squares, peaks = carry
+
+    rms = _root(squares / n_times, 2)
+    out = {"comfort_wk": rms[0]}
+    for i, (_, suffix) in enumerate(deflections):
+        out[f"working_space_rms{suffix}"] = rms[1 + i]
+        out[f"working_space_peak{suffix}"] = peaks[i]
+    static = static_tyre_loads(vehicle)
+    for i, (_, suffix) in enumerate(tyres):
+        out[f"tyre_load_ratio{suffix}"] = rms[1 + n_def + i] / static[i]
+    success = jnp.all(jnp.isfinite(squares)) & jnp.all(jnp.isfinite(x_end))
+    return out, success
+
