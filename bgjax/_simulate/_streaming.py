@@ -32,7 +32,6 @@ import jax.numpy as jnp
 from .._metrics._ride import _root
 from .._metrics._weighting import iso2631_weighting
 from .._models import static_tyre_loads
-from ._lti import foh_discretisation
 from ._simulate import linear_model_of
 
 __all__ = ["ride_channels", "streaming_ride_metrics"]
@@ -80,6 +79,48 @@ def _extended_elevations(elevation, road, samples, delta, tracks, n_times):
     return z + beyond * (z - before)
 
 
+_PADE13 = (
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+)  # fmt: skip
+_PADE13_MAX_NORM = 5.371920351148152  # Higham (2005): Padé 13 to double precision below it
+
+
+def _expm(a):
+    """`e^A` by scaling and squaring with the degree-13 Padé approximant (Higham 2005, the
+    algorithm of `jax.scipy.linalg.expm` for `‖A‖₁ > 2.1`), squaring only as often as this
+    matrix needs. `jax.scipy.linalg.expm` picks its Padé degree and squarings with `lax.switch`
+    and `lax.cond`, which `vmap` turns into computing every degree and all 16 squarings for
+    every member: several times the work in a sweep. Here under `vmap` the squarings run as
+    often as the chunk's largest matrix needs (a `while_loop`). Forward mode only: reverse
+    mode cannot differentiate the loop."""
+    b = _PADE13
+    norm = jnp.max(jnp.sum(jnp.abs(a), axis=0))
+    squarings = jnp.maximum(0.0, jnp.ceil(jnp.log2(norm / _PADE13_MAX_NORM)))
+    a = a / 2.0**squarings
+    eye = jnp.eye(a.shape[0], dtype=a.dtype)
+    a2 = a @ a
+    a4 = a2 @ a2
+    a6 = a4 @ a2
+    u = a @ (a6 @ (b[13] * a6 + b[11] * a4 + b[9] * a2) + b[7] * a6 + b[5] * a4 + b[3] * a2
+             + b[1] * eye)  # fmt: skip
+    v = a6 @ (b[12] * a6 + b[10] * a4 + b[8] * a2) + b[6] * a6 + b[4] * a4 + b[2] * a2 + b[0] * eye
+    r = jnp.linalg.solve(v - u, v + u)
+    return jax.lax.fori_loop(0, squarings.astype(int), lambda _, x: x @ x, r)
+
+
+def _foh(a, b, h):
+    """[`bgjax.foh_discretisation`][] with `_expm`: `(Φ, Γ₁, Γ₂)`."""
+    n, m = b.shape
+    block = jnp.zeros((n + 2 * m, n + 2 * m), dtype=a.dtype)
+    block = block.at[:n, :n].set(a * h)
+    block = block.at[:n, n : n + m].set(b * h)
+    block = block.at[n : n + m, n + m :].set(jnp.eye(m, dtype=a.dtype))
+    e = _expm(block)
+    return e[:n, :n], e[:n, n : n + m], e[:n, n + m :]
+
+
 def _step_matrix(vehicle, h, rows, weighting):
     """`S` of `[x_{k+1}; w_{k+1}; y_k] = S [x_k; w_k; r_k]` (see the module notes), the
     car's initial state's building blocks, and the sizes."""
@@ -88,10 +129,10 @@ def _step_matrix(vehicle, h, rows, weighting):
     n_q, _, n_f, n_r = lm.sizes
     b, d = b[:, n_f:], d[:, n_f:]  # inputs [z0 (n_r), ż0 (n_r)]; no forces in a sweep
     body, outputs = rows
-    phi, g1, g2 = foh_discretisation(a, b, h)
+    phi, g1, g2 = _foh(a, b, h)
     aw, bw, cw, dw = weighting.state_space()
     aw, bw, cw, dw = (x.astype(a.dtype) for x in (aw, bw, cw, dw))
-    phi_w, gw1, gw2 = foh_discretisation(aw, bw, h)
+    phi_w, gw1, gw2 = _foh(aw, bw, h)
     eye, zero = jnp.eye(n_r, dtype=a.dtype), jnp.zeros((n_r, n_r), dtype=a.dtype)
     # r = [ẑ_k, ẑ_{k+1}, ẑ_{k+2}]: u⁺_k = p0 r, u⁻_k = p1 r, u⁺_{k+1} = p2 r.
     p0 = jnp.block([[eye, zero, zero], [-eye / h, eye / h, zero]])

@@ -175,6 +175,61 @@ def _valid_sets(build, params):
     return jax.vmap(lambda p: _value_checks_pass(build(p)))(params)
 
 
+@dataclass(frozen=True)
+class _MemberSetup:
+    """What every member of a sweep shares and its compilation depends on (hashable): one
+    compiled chunk serves every chunk and every later sweep with the same setup and shapes."""
+
+    build: Callable
+    metrics: Callable
+    stream: bool
+    layout: str
+    wheelbase: float | None
+    tracks: tuple[int, ...]
+    behind: tuple[float, ...]
+    n_roads: int
+    n_speeds: int
+    n_times: int
+    block: int
+
+
+def _member(index, params, roads, speeds, valid_sets, stand_in, options, setup: _MemberSetup):
+    """Metrics and success of member `index` (parameter set, road, speed in C order)."""
+    n_r, n_s = setup.n_roads, setup.n_speeds
+    i, j, k = index // (n_r * n_s), (index // n_s) % n_r, index % n_s
+    ok = valid_sets[i]
+    i = jnp.where(ok, i, stand_in)
+    vehicle = setup.build(jax.tree.map(lambda x: x[i], params))
+    if setup.stream:
+        delta = jnp.asarray(setup.behind, dtype=roads.spacing.dtype) / roads.spacing[j]
+        values, success = streaming_ride_metrics(
+            vehicle, roads.elevation, j, roads.spacing[j], speeds[k], delta,
+            tracks=setup.tracks, n_times=setup.n_times, block=setup.block,
+        )  # fmt: skip
+        success = success & ok
+    else:
+        road = jax.tree.map(lambda x: x[j], roads)
+        inputs = wheel_inputs(road, speeds[k], layout=setup.layout, wheelbase=setup.wheelbase)
+        result = simulate(vehicle, inputs, **options)
+        result = eqx.tree_at(lambda r: r.success, result, result.success & ok)
+        success = result.success
+        # A failed member's trajectory may hold inf/NaN; the metrics' own input checks would
+        # then stop the whole chunk. Feed them zeros instead and mark the member NaN below.
+        clean = jnp.where(success, result.outputs, 0.0)
+        values = setup.metrics(vehicle, eqx.tree_at(lambda r: r.outputs, result, clean))
+    nan = jnp.asarray(jnp.nan)
+    values = {name: jnp.where(success, v, nan) for name, v in values.items()}
+    return values, success
+
+
+@eqx.filter_jit
+def _run_chunk(index, params, roads, speeds, valid_sets, stand_in, options, *, setup):
+    def one(i):
+        return _member(i, params, roads, speeds, valid_sets, stand_in, options, setup)
+
+    return jax.vmap(one)(index)
+
+
 _STREAMING_OPTIONS = {"throw", "method", "scan"}
 
 
@@ -292,38 +347,18 @@ def sweep(
     wheels = _LAYOUTS[layout]
     n_tracks = roads.elevation.shape[-1]
     tracks = tuple(min(track, n_tracks - 1) for _, track, _ in wheels)
-    behind = jnp.asarray([b for _, _, b in wheels]) * (0.0 if wheelbase is None else wheelbase)
+    behind = tuple(b * (0.0 if wheelbase is None else float(wheelbase)) for _, _, b in wheels)
     n_times = roads.elevation.shape[1]
 
-    def member(index, params, roads, speeds, valid_sets):
-        i, j, k = index // (n_r * n_s), (index // n_s) % n_r, index % n_s
-        ok = valid_sets[i]
-        i = jnp.where(ok, i, stand_in)
-        vehicle = build(jax.tree.map(lambda x: x[i], params))
-        if stream:
-            values, success = streaming_ride_metrics(
-                vehicle, roads.elevation, j, roads.spacing[j], speeds[k],
-                behind / roads.spacing[j], tracks=tracks, n_times=n_times, block=block_size,
-            )  # fmt: skip
-            success = success & ok
-        else:
-            road = jax.tree.map(lambda x: x[j], roads)
-            inputs = wheel_inputs(road, speeds[k], layout=layout, wheelbase=wheelbase)
-            result = simulate(vehicle, inputs, **options)
-            result = eqx.tree_at(lambda r: r.success, result, result.success & ok)
-            success = result.success
-            # A failed member's trajectory may hold inf/NaN; the metrics' own input checks
-            # would then stop the whole chunk. Feed them zeros instead and mark it NaN below.
-            clean = jnp.where(success, result.outputs, 0.0)
-            values = metrics(vehicle, eqx.tree_at(lambda r: r.outputs, result, clean))
-        nan = jnp.asarray(jnp.nan)
-        values = {name: jnp.where(success, v, nan) for name, v in values.items()}
-        return values, success
+    setup = _MemberSetup(
+        build=build, metrics=metrics, stream=stream, layout=layout,
+        wheelbase=None if wheelbase is None else float(wheelbase), tracks=tracks,
+        behind=behind, n_roads=n_r, n_speeds=n_s, n_times=n_times, block=int(block_size),
+    )  # fmt: skip
 
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)
     chunk = max(n_dev, (min(chunk_size, n_p * n_r * n_s) + n_dev - 1) // n_dev * n_dev)
-    run_chunk = eqx.filter_jit(jax.vmap(member, in_axes=(0, None, None, None, None)))
     sharding = NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
 
     total = n_p * n_r * n_s
@@ -339,7 +374,9 @@ def sweep(
         index = jnp.asarray(index)
         if n_dev > 1:
             index = jax.device_put(index, sharding)
-        values, success = run_chunk(index, params, roads, speeds, valid_sets)
+        values, success = _run_chunk(
+            index, params, roads, speeds, valid_sets, jnp.asarray(stand_in), options, setup=setup
+        )
         n_valid = min(chunk, total - start)
         collected.append({k: np.asarray(v)[:n_valid] for k, v in values.items()})
         ok.append(np.asarray(success)[:n_valid])
