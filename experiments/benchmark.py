@@ -109,6 +109,9 @@ class BenchmarkConfig:
     - `compiled_setup`: synthesise the one-profile road by one compiled call (quick runs:
       run eagerly, JAX compiles each of its operations on first use, which takes longer);
       a full run synthesises it eagerly.
+    - `sweep_parameter_sets`, `sweep_roads`, `sweep_road_length` [m], `sweep_rounds`: the
+      sweep against the plain batched recursion (see `sweep_benchmark`): parameter sets ×
+      roads members at `speed` on roads of that length, timed in that many alternating rounds.
     """
 
     road_length: float = 200.0
@@ -125,6 +128,10 @@ class BenchmarkConfig:
     seed: int = 0
     time_forward: bool = True
     compiled_setup: bool = False
+    sweep_parameter_sets: int = 64
+    sweep_roads: int = 4
+    sweep_road_length: float = 210.0
+    sweep_rounds: int = 5
 
     @classmethod
     def quick(cls) -> BenchmarkConfig:
@@ -140,6 +147,10 @@ class BenchmarkConfig:
             error_members=4,
             time_forward=False,
             compiled_setup=True,
+            sweep_parameter_sets=2,
+            sweep_roads=2,
+            sweep_road_length=20.0,
+            sweep_rounds=2,
         )
 
 
@@ -153,6 +164,12 @@ TARGETS = (
     ("bgjax_relative_error", "bgjax error relative to the exact solution <= 1e-8", 1e-8, "max"),
     ("gradient_forward_ratio", "reverse-mode gradient time / forward time <= 3", 3.0, "max"),
     ("single_first_call_s", "bgjax first call (trace + compile + run) [s] <= 2", 2.0, "max"),
+    ("sweep_vs_floor", "sweep with ride_metrics per member / the plain batched recursion "
+     "(alternating rounds) <= 1.2", 1.2, "max"),
+    ("vmap_vs_single", "vmap of simulate per profile / one profile (alternating rounds) <= 1.0",
+     1.0, "max"),
+    ("sweep_metrics_vs_trajectory", "streaming sweep metrics against the trajectory route "
+     "(ISO 2631 weighting by FFT), largest relative difference <= 0.005", 0.005, "max"),
 )  # fmt: skip
 
 
@@ -398,6 +415,195 @@ def _gpu_batched(car, inputs, config: BenchmarkConfig, n_steps: int, n_states: i
     }
 
 
+def floor_step_matrix(car, h):
+    """The step matrix of the sweep's recursion for one car, assembled from bgjax's public
+    pieces (untimed setup of the floor): `[x'; w'; y] = S [x; w; r]` with `x` the car's 14
+    states, `w` the 8 states of the Wk filter (first-order hold of the heave acceleration
+    samples, from rest), `r = (z_k, z_{k+1}, z_{k+2})` the four wheels' elevations at three
+    samples and `y` the 9 reduced outputs: weighted heave acceleration, 4 suspension
+    deflections, 4 tyre loads. See `bgjax._simulate._streaming` for the derivation."""
+    import jax.numpy as jnp
+
+    import bgjax
+
+    lm = car.linear_model()
+    a, b, c, d = lm.state_space()
+    n_f, n_r = lm.sizes[2], lm.sizes[3]
+    b, d = b[:, n_f:], d[:, n_f:]
+    names = lm.output_names
+    ca, da = c[names.index("heave_acceleration")][None], d[names.index("heave_acceleration")][None]
+    rows = jnp.array([i for i, n in enumerate(names)
+                      if n.startswith(("suspension_deflection", "tyre_load"))])  # fmt: skip
+    phi, g1, g2 = bgjax.foh_discretisation(a, b, h)
+    aw, bw, cw, dw = bgjax.iso2631_weighting("Wk").state_space()
+    pw, gw1, gw2 = bgjax.foh_discretisation(aw, bw, h)
+    i, o = jnp.eye(n_r), jnp.zeros((n_r, n_r))
+    p0 = jnp.block([[i, o, o], [-i / h, i / h, o]])  # r -> u(t_k) = [z, ż]
+    p1 = jnp.block([[o, i, o], [-i / h, i / h, o]])  # r -> u(t_{k+1}-)
+    p2 = jnp.block([[o, i, o], [o, -i / h, i / h]])  # r -> u(t_{k+1}+)
+    gr = (g1 - g2) @ p0 + g2 @ p1
+    n, nw = a.shape[0], aw.shape[0]
+    return jnp.block([
+        [phi, jnp.zeros((n, nw)), gr],
+        [(gw1 - gw2) @ ca + gw2 @ ca @ phi, pw, (gw1 - gw2) @ da @ p0 + gw2 @ (ca @ gr + da @ p2)],
+        [dw @ ca, cw, dw @ da @ p0],
+        [c[rows], jnp.zeros((rows.shape[0], nw)), d[rows] @ p0],
+    ])  # fmt: skip
+
+
+def floor_recursion(step_matrices, inputs, x0, n_peaks):
+    """The floor: the plain batched recursion, one batched product per step, running sums of
+    squares of every output and running peaks of the first `n_peaks` after the first.
+
+    `step_matrices` `(B, n + p, n + m)`, `inputs` `(T, B, m)` (time-major), `x0` `(B, n)`.
+    **Returns:** `(x_T, sums of squares (B, p), peaks (B, n_peaks))`."""
+    import jax
+    import jax.numpy as jnp
+
+    n = x0.shape[1]
+    s_t = jnp.swapaxes(step_matrices, 1, 2)
+
+    def step(carry, r):
+        x, squares, peaks = carry
+        out = jnp.einsum("bi,bij->bj", jnp.concatenate([x, r], axis=1), s_t)
+        y = out[:, n:]
+        peaks = jnp.maximum(peaks, jnp.abs(y[:, 1 : 1 + n_peaks]))
+        return (out[:, :n], squares + y * y, peaks), None
+
+    p = step_matrices.shape[1] - n
+    start = (x0, jnp.zeros((x0.shape[0], p), x0.dtype), jnp.zeros((x0.shape[0], n_peaks)))
+    return jax.lax.scan(step, start, inputs)[0]
+
+
+def _relative_difference(a: dict, b: dict) -> float:
+    return float(max(np.max(np.abs(np.asarray(a[k]) / np.asarray(b[k]) - 1.0)) for k in b))
+
+
+def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = print) -> dict:
+    """`bgjax.sweep` with its default `ride_metrics` against the floor, in one process.
+
+    Members: `sweep_parameter_sets` full cars (suspension stiffness and damping varied
+    together) × `sweep_roads` ISO 8608 class C roads (independent tracks) at `speed`. The
+    floor (`floor_recursion`) gets per member the sweep's step matrix and its inputs,
+    precomputed (time-major, `T × B × 12`: what the sweep interpolates from the road as it
+    goes) and runs the same recursion with the same augmented state and the same reduced
+    outputs: it is what a batched recursion costs on this machine without any library around
+    it. The ratio is the median over `sweep_rounds` alternating rounds (one sweep call and one
+    floor call, each after an untimed warm-up call). The metrics of the sweep are compared
+    with the trajectory route (`streaming=False`: `bgjax.simulate` of every member, then
+    `ride_metrics`, weighting by FFT) and with the floor's."""
+    import jax
+    import jax.numpy as jnp
+
+    import bgjax
+
+    car0 = bgjax.FullCar(**CAR_PARAMETERS)
+    wheelbase = float(car0.a + car0.b)
+    n_p, n_r = config.sweep_parameter_sets, config.sweep_roads
+    params = {
+        "k_s": np.linspace(2.0e4, 4.0e4, n_p),
+        "b_s": np.linspace(1500.0, 3000.0, n_p),
+    }
+
+    def build(p):
+        return bgjax.FullCar(**dict(CAR_PARAMETERS, k_s=p["k_s"], b_s=p["b_s"]))
+
+    progress(f"sweep: {n_p} parameter sets x {n_r} roads")
+    keys = jax.random.split(jax.random.key(config.seed + 2), n_r)
+    roads = [
+        bgjax.iso8608_profile(k, length=config.sweep_road_length, spacing=config.spacing,
+                              road_class=config.road_class, tracks=bgjax.IndependentTracks())
+        for k in keys
+    ]  # fmt: skip
+    kw = dict(layout="full_car", wheelbase=wheelbase, chunk_size=n_p * n_r)
+
+    def streaming():
+        return bgjax.sweep(build, params, roads, [config.speed], **kw)
+
+    first = _timed(lambda: streaming().success)
+    result = streaming()
+
+    # The floor's setup (untimed): per member the step matrix, its inputs and initial state.
+    h = config.spacing / config.speed
+    member_params = {k: jnp.asarray(np.repeat(v, n_r)) for k, v in params.items()}
+    elevations = []
+    for road in roads:
+        z = bgjax.wheel_inputs(road, config.speed, layout="full_car", wheelbase=wheelbase)
+        z = np.asarray(z.elevation)
+        # Two samples past the end, extrapolated linearly (the last slope repeated).
+        z = np.concatenate([z, z[-1:] + (z[-1:] - z[-2:-1]) * np.array([[1.0], [2.0]])])
+        elevations.append(z)
+    n_times = elevations[0].shape[0] - 2
+    member_z = np.stack([elevations[j] for _ in range(n_p) for j in range(n_r)])
+
+    @jax.jit
+    @jax.vmap
+    def member_setup(p, z_start):
+        car = build(p)
+        lm = car.linear_model()
+        q0 = jnp.linalg.solve(lm.mbk()[2], lm.input_matrices()[1] @ z_start)
+        x0 = jnp.concatenate([q0, jnp.zeros(q0.shape[0] + 8)])
+        return floor_step_matrix(car, h), x0, bgjax.static_tyre_loads(car)
+
+    steps, x0, static = member_setup(member_params, jnp.asarray(member_z[:, 0]))
+    inputs = jnp.asarray(
+        np.concatenate([member_z[:, :-2], member_z[:, 1:-1], member_z[:, 2:]], axis=2).transpose(
+            1, 0, 2
+        )
+    )  # (T, B, 12)
+    static = np.asarray(static)
+    floor_jit = jax.jit(floor_recursion, static_argnums=3)
+
+    def floor():
+        return floor_jit(steps, inputs, x0, 4)
+
+    floor_first = _timed(floor)
+    _, squares, peaks = (np.asarray(x) for x in floor())
+    rms = np.sqrt(squares / n_times)
+    suffixes = ("_FL", "_FR", "_RL", "_RR")
+    floor_metrics = {"comfort_wk": rms[:, 0]}
+    for i, c in enumerate(suffixes):
+        floor_metrics[f"working_space_rms{c}"] = rms[:, 1 + i]
+        floor_metrics[f"working_space_peak{c}"] = peaks[:, i]
+        floor_metrics[f"tyre_load_ratio{c}"] = rms[:, 5 + i] / static[:, i]
+    sweep_metrics = {k: v.reshape(-1) for k, v in result.metrics.items()}
+
+    progress("sweep and the floor, timed in turn")
+    pair = paired_speedup(lambda: _block(floor()), lambda: streaming().success,
+                          pairs=config.sweep_rounds, inner=1)  # fmt: skip
+
+    progress("sweep, trajectory route (simulate, then ride_metrics)")
+
+    def trajectory():
+        return bgjax.sweep(build, params, roads, [config.speed], streaming=False, **kw)
+
+    trajectory_first = _timed(lambda: trajectory().success)
+    trajectory_s = _timed(lambda: trajectory().success)
+    old = trajectory()
+    n = n_p * n_r
+    return {
+        "n_members": n,
+        "n_parameter_sets": n_p,
+        "n_roads": n_r,
+        "n_times": n_times,
+        "duration_s": (n_times - 1) * h,
+        "state": "14 car states + 8 Wk filter states; 12 inputs; 9 reduced outputs",
+        "streaming_first_call_s": first,
+        "floor_first_call_s": floor_first,
+        "streaming_s_per_member": pair["slow_s"] / n,
+        "floor_s_per_member": pair["fast_s"] / n,
+        "ratio": pair["speedup"],
+        "ratio_min": pair["ratio_min"],
+        "ratio_max": pair["ratio_max"],
+        "rounds": pair["pairs"],
+        "trajectory_s_per_member": trajectory_s / n,
+        "trajectory_first_call_s": trajectory_first,
+        "all_succeeded": bool(result.success.all() and old.success.all()),
+        "streaming_vs_trajectory": _relative_difference(result.metrics, old.metrics),
+        "streaming_vs_floor": _relative_difference(sweep_metrics, floor_metrics),
+    }
+
+
 def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = print) -> dict:
     """Run every method on the configured road and return the results (a JSON-ready dict).
 
@@ -503,6 +709,19 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             state_steps_per_s=n * n_steps * n_states / steady,
         )  # fmt: skip
         del states
+        progress(f"vmap of simulate over {n} profiles and one profile, timed in turn")
+        pair = paired_speedup(
+            lambda: _block(single(car, inputs)),
+            lambda: _block(batched(car, batch)),
+            pairs=config.repeats_slow,
+        )
+        results["vmap_vs_single_paired"] = {
+            **pair,
+            "n_profiles": n,
+            "per_profile_ratio": pair["speedup"] / n,
+            "per_profile_ratio_min": pair["ratio_min"] / n,
+            "per_profile_ratio_max": pair["ratio_max"] / n,
+        }  # fmt: skip
 
         shifted, b_rate, d_rate = _shifted_system(a, b, c, d)
         progress("scipy.signal.lsim")
@@ -615,6 +834,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             "all_finite": bool(all(np.all(np.isfinite(x)) for x in leaves)),
         }
 
+        results["sweep"] = sweep_benchmark(config, progress=progress)
+
     results["nonlinear_half_car"] = nonlinear_half_car_benchmark(config)
     progress("GPU (only where JAX sees one)")
     results["gpu"] = _gpu_batched(car, batch, config, n_steps, n_states)
@@ -628,6 +849,9 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         ),
         "gradient_forward_ratio": results["gradient"]["ratio"],
         "single_first_call_s": methods["bgjax_single"]["first_call_s"],
+        "sweep_vs_floor": results["sweep"]["ratio"],
+        "vmap_vs_single": results["vmap_vs_single_paired"]["per_profile_ratio"],
+        "sweep_metrics_vs_trajectory": results["sweep"]["streaming_vs_trajectory"],
     }
     targets = []
     for key, description, threshold, kind in TARGETS:
@@ -754,6 +978,26 @@ def markdown_table(results: dict) -> str:
         f"speed-up "
         f"{_fmt(pair['speedup'])} (median of the rounds' ratios; range "
         f"{_fmt(pair['ratio_min'])}–{_fmt(pair['ratio_max'])}).",
+        "",
+    ]
+    sw, vm = results["sweep"], results["vmap_vs_single_paired"]
+    lines += [
+        f"Sweep, {sw['n_members']} members ({sw['n_parameter_sets']} full cars x "
+        f"{sw['n_roads']} roads, {sw['duration_s']:.3g} s at {1 / p['time_step_s']:g} Hz; "
+        f"{sw['state']}): `bgjax.sweep` with `ride_metrics` "
+        f"{_fmt(1e3 * sw['streaming_s_per_member'])} ms per member, the plain batched "
+        f"recursion (the floor) {_fmt(1e3 * sw['floor_s_per_member'])} ms: ratio "
+        f"{_fmt(sw['ratio'])} (median of {sw['rounds']} alternating rounds; range "
+        f"{_fmt(sw['ratio_min'])}–{_fmt(sw['ratio_max'])}). Trajectory route (simulate, then "
+        f"ride_metrics with the FFT weighting) {_fmt(1e3 * sw['trajectory_s_per_member'])} ms "
+        f"per member. Metrics, largest relative difference: streaming against the trajectory "
+        f"route {_fmt(sw['streaming_vs_trajectory'], '.1e')}, against the floor's "
+        f"{_fmt(sw['streaming_vs_floor'], '.1e')}.",
+        "",
+        f"vmap of simulate over {vm['n_profiles']} profiles against one profile, "
+        f"{vm['pairs']} alternating rounds (one batched call, {vm['inner']} single calls): "
+        f"per profile {_fmt(vm['per_profile_ratio'])} x one profile (range "
+        f"{_fmt(vm['per_profile_ratio_min'])}–{_fmt(vm['per_profile_ratio_max'])}).",
         "",
         "| target | measured | status |",
         "|---|---:|---|",

@@ -191,7 +191,6 @@ class FrequencyWeighting(eqx.Module):
         others = poles[:, None] - poles[None, :] + jnp.eye(n)
         return poles, numerator / jnp.prod(others, axis=1)
 
-
     def sections(self):
         """The cascade as second-order sections `(b2, b1, b0, ω, Q)`, each
         `(b2 s² + b1 s + b0) / (s² + (ω/Q) s + ω²)`, in cascade order (high pass, low pass,
@@ -204,8 +203,10 @@ class FrequencyWeighting(eqx.Module):
         if self.transition_hz is not None:
             w4 = 2.0 * jnp.pi * self.transition_hz
             # (1 + s/ω3)·ω4² / (s² + (ω4/Q4) s + ω4²); no zero: ω4² / (...)
-            b1 = zero if self.transition_zero_hz is None else w4**2 / (
-                2.0 * jnp.pi * self.transition_zero_hz
+            b1 = (
+                zero
+                if self.transition_zero_hz is None
+                else w4**2 / (2.0 * jnp.pi * self.transition_zero_hz)
             )
             out.append((zero, b1, w4**2, w4, self.transition_q))
         if self.step_zero_hz is not None:

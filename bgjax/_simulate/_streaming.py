@@ -45,7 +45,9 @@ def ride_channels(names: tuple[str, ...]):
     if body not in names:
         raise ValueError(f"no body acceleration channel for the ride metrics among {names}")
     deflections = [
-        (n, n[len("suspension_deflection") :]) for n in names if n.startswith("suspension_deflection")
+        (n, n[len("suspension_deflection") :])
+        for n in names
+        if n.startswith("suspension_deflection")
     ]
     tyres = [(n, n[len("tyre_load") :]) for n in names if n.startswith("tyre_load")]
     return body, deflections, tyres
@@ -56,27 +58,14 @@ def _elevations(elevation, road, samples, delta, tracks):
     intervals behind the front axle, on its track), linear between grid points and the first
     grid point's before the road starts: `jnp.interp` of [`bgjax.wheel_inputs`][] for the
     default time step `spacing / speed`. `elevation` is every road's grid `(n_roads, N,
-    n_tracks)`, `road` this member's road."""
-    n = elevation.shape[1]
+    n_tracks)`, `road` this member's road. One flat gather per neighbour."""
+    _, n, n_tracks = elevation.shape
     position = samples[:, None].astype(delta.dtype) - delta[None, :]
     below = jnp.clip(jnp.floor(position), 0, n - 2)
     fraction = jnp.clip(position - below, 0.0, 1.0)
-    below = below.astype(int)
-    track = jnp.asarray(tracks)[None, :]
-    low = elevation[road, below, track]
-    high = elevation[road, below + 1, track]
-    return low * (1.0 - fraction) + high * fraction
-
-
-def _extended_elevations(elevation, road, samples, delta, tracks, n_times):
-    """`ẑ_j`: the wheels' elevations at samples `j < n_times`, extrapolated linearly beyond
-    (`ẑ_j = z_{T−1} + (j − T + 1)(z_{T−1} − z_{T−2})`)."""
-    last = n_times - 1
-    clipped = jnp.minimum(samples, last)
-    beyond = jnp.maximum(samples - last, 0).astype(delta.dtype)[:, None]
-    z = _elevations(elevation, road, clipped, delta, tracks)
-    before = _elevations(elevation, road, jnp.maximum(clipped - 1, 0), delta, tracks)
-    return z + beyond * (z - before)
+    flat = (road * n + below.astype(int)) * n_tracks + jnp.asarray(tracks)[None, :]
+    values = elevation.reshape(-1)
+    return values[flat] * (1.0 - fraction) + values[flat + n_tracks] * fraction
 
 
 _PADE13 = (
@@ -199,36 +188,42 @@ def streaming_ride_metrics(
     s, lm, n, n_w = _step_matrix(vehicle, h, (names.index(body), rows), iso2631_weighting("Wk"))
     n_x, n_def = n + n_w, len(deflections)
 
-    z0 = _elevations(elevation, road, jnp.zeros((1,), int), delta, tracks)[0]
+    last = n_times - 1
+    z0, z_before_last, z_last = _elevations(
+        elevation, road, jnp.array([0, last - 1, last]), delta, tracks
+    )
     _, _, k = lm.mbk()
     _, k_road, _ = lm.input_matrices()
     q0 = jnp.linalg.solve(k, k_road @ z0)
     x0 = jnp.concatenate([q0, jnp.zeros_like(q0), jnp.zeros((n_w,), q0.dtype)])
+    dtype = x0.dtype
 
     s_t = s.T
 
-    def step(carry, r):
+    def step(carry, r_and_weight):
         x, squares, peaks = carry
+        r, weight = r_and_weight
         out = jnp.concatenate([x, r]) @ s_t
-        y = out[n_x:]
+        y = out[n_x:] * weight  # steps past the record's end count nothing
         peaks = jnp.maximum(peaks, jnp.abs(y[1 : 1 + n_def]))
         return (out[:n_x], squares + y * y, peaks), None
 
-    def run_block(carry, first, length):
-        samples = first + jnp.arange(length + 2)
-        z = _extended_elevations(elevation, road, samples, delta, tracks, n_times)
-        r = jnp.concatenate([z[:-2], z[1:-1], z[2:]], axis=1)
-        return jax.lax.scan(step, carry, r)[0]
+    # Blocks of equal length; the last one runs past the record by fewer than n_blocks steps.
+    n_blocks = -(-n_times // max(1, int(block)))
+    length = -(-n_times // n_blocks)
 
-    block = max(1, min(int(block), n_times))
-    n_full, tail = divmod(n_times, block)
-    dtype = x0.dtype
+    def run_block(carry, first):
+        samples = first + jnp.arange(length + 2)
+        z = _elevations(elevation, road, jnp.minimum(samples, last), delta, tracks)
+        # ẑ_j past the last sample: extrapolated linearly (see the module notes).
+        beyond = jnp.maximum(samples - last, 0).astype(dtype)[:, None]
+        z = jnp.where(beyond > 0, z_last[None, :] + beyond * (z_last - z_before_last)[None, :], z)
+        r = jnp.concatenate([z[:-2], z[1:-1], z[2:]], axis=1)
+        weight = (samples[:length] <= last).astype(dtype)
+        return jax.lax.scan(step, carry, (r, weight))[0], None
+
     carry = (x0, jnp.zeros((1 + len(rows),), dtype), jnp.zeros((n_def,), dtype))
-    carry = jax.lax.scan(
-        lambda c, first: (run_block(c, first, block), None), carry, block * jnp.arange(n_full)
-    )[0]
-    if tail:
-        carry = run_block(carry, n_full * block, tail)
+    carry = jax.lax.scan(run_block, carry, length * jnp.arange(n_blocks))[0]
     x_end, squares, peaks = carry
 
     rms = _root(squares / n_times, 2)
@@ -241,4 +236,3 @@ def streaming_ride_metrics(
         out[f"tyre_load_ratio{suffix}"] = rms[1 + n_def + i] / static[i]
     success = jnp.all(jnp.isfinite(squares)) & jnp.all(jnp.isfinite(x_end))
     return out, success
-

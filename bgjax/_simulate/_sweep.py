@@ -326,9 +326,7 @@ def sweep(
     if chunk_size < 1:
         raise ValueError("chunk_size must be at least 1")
     # The layout and wheelbase checked once, concretely, on the first road and speed.
-    wheel_inputs(
-        jax.tree.map(lambda x: x[0], roads), speeds[0], layout=layout, wheelbase=wheelbase
-    )
+    wheel_inputs(jax.tree.map(lambda x: x[0], roads), speeds[0], layout=layout, wheelbase=wheelbase)
 
     # Invalid parameter sets (a non-positive stiffness, ...) would stop the whole compiled
     # chunk at the models' run-time checks: they are simulated with a valid stand-in set and
