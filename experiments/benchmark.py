@@ -112,6 +112,9 @@ class BenchmarkConfig:
     - `sweep_parameter_sets`, `sweep_roads`, `sweep_road_length` [m], `sweep_rounds`: the
       sweep against the plain batched recursion (see `sweep_benchmark`): parameter sets ×
       roads members at `speed` on roads of that length, timed in that many alternating rounds.
+    - `sweep_trajectory`: also run the sweep's trajectory route (simulate, then
+      `ride_metrics`) and compare the metrics (quick runs: not, the target reports SKIP; the
+      floor's metrics, assembled independently, are compared in every run).
     """
 
     road_length: float = 200.0
@@ -132,6 +135,7 @@ class BenchmarkConfig:
     sweep_roads: int = 4
     sweep_road_length: float = 210.0
     sweep_rounds: int = 5
+    sweep_trajectory: bool = True
 
     @classmethod
     def quick(cls) -> BenchmarkConfig:
@@ -151,6 +155,7 @@ class BenchmarkConfig:
             sweep_roads=2,
             sweep_road_length=20.0,
             sweep_rounds=2,
+            sweep_trajectory=False,
         )
 
 
@@ -572,14 +577,18 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
     pair = paired_speedup(lambda: _block(floor()), lambda: streaming().success,
                           pairs=config.sweep_rounds, inner=1)  # fmt: skip
 
-    progress("sweep, trajectory route (simulate, then ride_metrics)")
+    trajectory_s = trajectory_first = versus_trajectory = None
+    if config.sweep_trajectory:
+        progress("sweep, trajectory route (simulate, then ride_metrics)")
 
-    def trajectory():
-        return bgjax.sweep(build, params, roads, [config.speed], streaming=False, **kw)
+        def trajectory():
+            return bgjax.sweep(build, params, roads, [config.speed], streaming=False, **kw)
 
-    trajectory_first = _timed(lambda: trajectory().success)
-    trajectory_s = _timed(lambda: trajectory().success)
-    old = trajectory()
+        trajectory_first = _timed(lambda: trajectory().success)
+        trajectory_s = _timed(lambda: trajectory().success)
+        old = trajectory()
+        assert old.success.all()
+        versus_trajectory = _relative_difference(result.metrics, old.metrics)
     n = n_p * n_r
     return {
         "n_members": n,
@@ -596,10 +605,10 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
         "ratio_min": pair["ratio_min"],
         "ratio_max": pair["ratio_max"],
         "rounds": pair["pairs"],
-        "trajectory_s_per_member": trajectory_s / n,
+        "trajectory_s_per_member": None if trajectory_s is None else trajectory_s / n,
         "trajectory_first_call_s": trajectory_first,
-        "all_succeeded": bool(result.success.all() and old.success.all()),
-        "streaming_vs_trajectory": _relative_difference(result.metrics, old.metrics),
+        "all_succeeded": bool(result.success.all()),
+        "streaming_vs_trajectory": versus_trajectory,
         "streaming_vs_floor": _relative_difference(sweep_metrics, floor_metrics),
     }
 
@@ -981,6 +990,8 @@ def markdown_table(results: dict) -> str:
         "",
     ]
     sw, vm = results["sweep"], results["vmap_vs_single_paired"]
+    trajectory = ("not run (quick)" if sw["trajectory_s_per_member"] is None
+                  else f"{_fmt(1e3 * sw['trajectory_s_per_member'])} ms")  # fmt: skip
     lines += [
         f"Sweep, {sw['n_members']} members ({sw['n_parameter_sets']} full cars x "
         f"{sw['n_roads']} roads, {sw['duration_s']:.3g} s at {1 / p['time_step_s']:g} Hz; "
@@ -989,8 +1000,8 @@ def markdown_table(results: dict) -> str:
         f"recursion (the floor) {_fmt(1e3 * sw['floor_s_per_member'])} ms: ratio "
         f"{_fmt(sw['ratio'])} (median of {sw['rounds']} alternating rounds; range "
         f"{_fmt(sw['ratio_min'])}–{_fmt(sw['ratio_max'])}). Trajectory route (simulate, then "
-        f"ride_metrics with the FFT weighting) {_fmt(1e3 * sw['trajectory_s_per_member'])} ms "
-        f"per member. Metrics, largest relative difference: streaming against the trajectory "
+        f"ride_metrics with the FFT weighting) {trajectory} per member. Metrics, largest "
+        f"relative difference: streaming against the trajectory "
         f"route {_fmt(sw['streaming_vs_trajectory'], '.1e')}, against the floor's "
         f"{_fmt(sw['streaming_vs_floor'], '.1e')}.",
         "",

@@ -133,7 +133,7 @@ def test_benchmark_results(run_script):
     data = json.loads((out / "benchmark.json").read_text())
     keys = (
         "config device problem reference methods single_vs_lsim_paired gradient targets "
-        "nonlinear_half_car gpu quick"
+        "nonlinear_half_car gpu quick sweep vmap_vs_single_paired"
     )
     assert set(keys.split()) <= set(data)
     assert data["quick"] is True
@@ -164,8 +164,16 @@ def test_benchmark_results(run_script):
     assert g["n_parameters"] > 0
     # The reverse-mode gradient agrees with a central difference of the scalar.
     assert g["finite_difference_check_k_s"] < 1e-5
+    # The sweep: its metrics are the floor's (the same recursion, assembled independently in
+    # the benchmark) to round-off; a quick run leaves out the trajectory route.
+    sweep = data["sweep"]
+    assert sweep["all_succeeded"] and sweep["n_members"] == 4
+    assert sweep["streaming_vs_floor"] < 1e-9
+    assert sweep["streaming_s_per_member"] > 0 and sweep["floor_s_per_member"] > 0
+    assert sweep["streaming_vs_trajectory"] is None
+    assert data["vmap_vs_single_paired"]["n_profiles"] == 16
     statuses = {t["key"]: t["status"] for t in data["targets"]}
-    assert len(statuses) == 7 and set(statuses.values()) <= {"PASS", "FAIL", "SKIP"}
+    assert len(statuses) == 10 and set(statuses.values()) <= {"PASS", "FAIL", "SKIP"}
     # A quick run does not compile the forward scalar on its own (its finite differences come
     # from the one-profile simulation): no forward time, no ratio, and the target SKIPs.
     assert data["config"]["time_forward"] is False
@@ -177,10 +185,12 @@ def test_benchmark_results(run_script):
     # Everything else is measured in a quick run too.
     assert [k for k, v in statuses.items() if v == "SKIP"] == [
         "gradient_forward_ratio",
+        "sweep_metrics_vs_trajectory",
         "nonlinear_half_car_speedup_vs_solve_ivp",
     ]
     upper_bounds = {"batched_ms_per_profile", "bgjax_relative_error", "gradient_forward_ratio",
-                    "single_first_call_s"}  # fmt: skip
+                    "single_first_call_s", "sweep_vs_floor", "vmap_vs_single",
+                    "sweep_metrics_vs_trajectory"}  # fmt: skip
     for t in data["targets"]:
         assert (t["status"] == "SKIP") == (t["measured"] is None), t
         if t["status"] != "SKIP":

@@ -26,6 +26,8 @@ numbers come out of one recursion whose memory is `O(states)` per member:
   exactly where it is used (the last output) and only moves the state after the record.
 """
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -34,7 +36,7 @@ from .._metrics._weighting import iso2631_weighting
 from .._models import static_tyre_loads
 from ._simulate import linear_model_of
 
-__all__ = ["ride_channels", "streaming_ride_metrics"]
+__all__ = ["padded_roads", "ride_channels", "streaming_ride_metrics"]
 
 
 def ride_channels(names: tuple[str, ...]):
@@ -53,19 +55,44 @@ def ride_channels(names: tuple[str, ...]):
     return body, deflections, tyres
 
 
-def _elevations(elevation, road, samples, delta, tracks):
-    """Each wheel's elevation at the integer samples `samples` (the wheel `delta` grid
-    intervals behind the front axle, on its track), linear between grid points and the first
-    grid point's before the road starts: `jnp.interp` of [`bgjax.wheel_inputs`][] for the
-    default time step `spacing / speed`. `elevation` is every road's grid `(n_roads, N,
-    n_tracks)`, `road` this member's road. One flat gather per neighbour."""
-    _, n, n_tracks = elevation.shape
-    position = samples[:, None].astype(delta.dtype) - delta[None, :]
-    below = jnp.clip(jnp.floor(position), 0, n - 2)
-    fraction = jnp.clip(position - below, 0.0, 1.0)
-    flat = (road * n + below.astype(int)) * n_tracks + jnp.asarray(tracks)[None, :]
-    values = elevation.reshape(-1)
-    return values[flat] * (1.0 - fraction) + values[flat + n_tracks] * fraction
+def padded_roads(elevation, most_behind: float, block: int):
+    """Every road's grid `(n_roads, n_points, n_tracks)` as the streaming recursion reads it:
+    tracks first `(n_roads, n_tracks, pad + n_points + block + 3)`, each track a contiguous
+    row, with `pad` copies of its first elevation in front (a wheel `most_behind` grid
+    intervals behind the front axle stands there before the road starts) and `block + 3`
+    copies of its last one behind (read past the record's end, then replaced by the
+    extrapolation). **Returns:** `(padded, pad)`."""
+    pad = int(math.ceil(most_behind)) + 2
+    rows = jnp.swapaxes(jnp.asarray(elevation), 1, 2)
+    n_roads, n_tracks, _ = rows.shape
+    front = jnp.broadcast_to(rows[:, :, :1], (n_roads, n_tracks, pad))
+    back = jnp.broadcast_to(rows[:, :, -1:], (n_roads, n_tracks, block + 3))
+    return jnp.concatenate([front, rows, back], axis=2), pad
+
+
+def _elevations(padded, road, samples, whole, fraction, tracks, pad):
+    """Each wheel's elevation at the integer samples `samples`: the wheel runs `whole +
+    fraction` grid intervals behind the front axle (`0 ≤ fraction < 1`) on its track, so at
+    sample `j` it is between grid points `j − whole − 1` and `j − whole`, linear between them
+    (`jnp.interp` of [`bgjax.wheel_inputs`][] for the default time step `spacing / speed`),
+    and on the first grid point before the road starts (the padding)."""
+    _, n_tracks, m = padded.shape
+    first = samples[:, None] - whole[None, :] - 1 + pad
+    flat = (road * n_tracks + jnp.asarray(tracks)[None, :]) * m + first
+    values = padded.reshape(-1)
+    return fraction[None, :] * values[flat] + (1.0 - fraction[None, :]) * values[flat + 1]
+
+
+def _window(padded, road, first, length, whole, fraction, tracks, pad):
+    """`_elevations` at the consecutive samples `first, ..., first + length − 1`, one
+    contiguous slice of each wheel's track (under `vmap` a gather of whole rows, not of
+    single values)."""
+    columns = []
+    for w, track in enumerate(tracks):
+        start = first - whole[w] - 1 + pad
+        row = jax.lax.dynamic_slice(padded, (road, track, start), (1, 1, length + 1))[0, 0]
+        columns.append(fraction[w] * row[:-1] + (1.0 - fraction[w]) * row[1:])
+    return jnp.stack(columns, axis=1)
 
 
 _PADE13 = (
@@ -147,13 +174,14 @@ def _step_matrix(vehicle, h, rows, weighting):
 
 def streaming_ride_metrics(
     vehicle,
-    elevation,
+    padded,
     road,
     spacing,
     speed,
-    delta,
+    behind,
     *,
     tracks: tuple[int, ...],
+    pad: int,
     n_times: int,
     block: int = 256,
 ) -> tuple[dict[str, jax.Array], jax.Array]:
@@ -162,14 +190,16 @@ def streaming_ride_metrics(
     **Arguments:**
 
     - `vehicle`: a linear vehicle (or a [`bgjax.LinearRideModel`][]).
-    - `elevation`: every road's grid, `(n_roads, n_points, n_tracks)` (not batched).
-    - `road`: this member's road (an index into `elevation`); `spacing` its grid spacing [m].
+    - `padded`, `pad`: every road's grid as [`padded_roads`][] gives it (not batched; `pad`
+      static).
+    - `road`: this member's road (an index into `padded`); `spacing` its grid spacing [m].
     - `speed`: forward speed [m/s]; the sample interval is `spacing / speed`.
-    - `delta`: per wheel, how many grid intervals it runs behind the front axle
-      (`wheelbase / spacing` for the rear wheels, 0 for the front ones).
+    - `behind`: per wheel, its distance behind the front axle [m] (the wheelbase for the rear
+      wheels, 0 for the front ones), at most `pad − 2` grid intervals.
     - `tracks`: per wheel, its track (static).
+    - `block`: at most this many samples' inputs are read from the road at once; memory
+      `O(block)`.
     - `n_times`: samples of the record (the road's grid points, as [`bgjax.wheel_inputs`][]).
-    - `block`: samples whose inputs are interpolated at once (memory `O(block)`).
 
     **Returns:** `(metrics, success)`: the metrics of [`bgjax.ride_metrics`][] under the same
     keys, and whether every reduced value and the final state are finite.
@@ -189,8 +219,11 @@ def streaming_ride_metrics(
     n_x, n_def = n + n_w, len(deflections)
 
     last = n_times - 1
+    delta = behind / spacing  # grid intervals behind the front axle
+    whole = jnp.floor(delta).astype(int)
+    fraction = delta - whole
     z0, z_before_last, z_last = _elevations(
-        elevation, road, jnp.array([0, last - 1, last]), delta, tracks
+        padded, road, jnp.array([0, last - 1, last]), whole, fraction, tracks, pad
     )
     _, _, k = lm.mbk()
     _, k_road, _ = lm.input_matrices()
@@ -214,7 +247,7 @@ def streaming_ride_metrics(
 
     def run_block(carry, first):
         samples = first + jnp.arange(length + 2)
-        z = _elevations(elevation, road, jnp.minimum(samples, last), delta, tracks)
+        z = _window(padded, road, first, length + 2, whole, fraction, tracks, pad)
         # ẑ_j past the last sample: extrapolated linearly (see the module notes).
         beyond = jnp.maximum(samples - last, 0).astype(dtype)[:, None]
         z = jnp.where(beyond > 0, z_last[None, :] + beyond * (z_last - z_before_last)[None, :], z)

@@ -29,7 +29,7 @@ from .._roads import RoadProfile, wheel_inputs
 from .._roads._profile import _LAYOUTS
 from ._lti import SimulationResult
 from ._simulate import simulate
-from ._streaming import ride_channels, streaming_ride_metrics
+from ._streaming import padded_roads, ride_channels, streaming_ride_metrics
 
 __all__ = ["SweepResult", "ride_metrics", "stack_profiles", "sweep"]
 
@@ -191,9 +191,12 @@ class _MemberSetup:
     n_speeds: int
     n_times: int
     block: int
+    pad: int
 
 
-def _member(index, params, roads, speeds, valid_sets, stand_in, options, setup: _MemberSetup):
+def _member(
+    index, params, roads, padded, speeds, valid_sets, stand_in, options, setup: _MemberSetup
+):
     """Metrics and success of member `index` (parameter set, road, speed in C order)."""
     n_r, n_s = setup.n_roads, setup.n_speeds
     i, j, k = index // (n_r * n_s), (index // n_s) % n_r, index % n_s
@@ -201,10 +204,10 @@ def _member(index, params, roads, speeds, valid_sets, stand_in, options, setup: 
     i = jnp.where(ok, i, stand_in)
     vehicle = setup.build(jax.tree.map(lambda x: x[i], params))
     if setup.stream:
-        delta = jnp.asarray(setup.behind, dtype=roads.spacing.dtype) / roads.spacing[j]
+        behind = jnp.asarray(setup.behind, dtype=roads.spacing.dtype)
         values, success = streaming_ride_metrics(
-            vehicle, roads.elevation, j, roads.spacing[j], speeds[k], delta,
-            tracks=setup.tracks, n_times=setup.n_times, block=setup.block,
+            vehicle, padded, j, roads.spacing[j], speeds[k], behind, tracks=setup.tracks,
+            pad=setup.pad, n_times=setup.n_times, block=setup.block,
         )  # fmt: skip
         success = success & ok
     else:
@@ -223,9 +226,9 @@ def _member(index, params, roads, speeds, valid_sets, stand_in, options, setup: 
 
 
 @eqx.filter_jit
-def _run_chunk(index, params, roads, speeds, valid_sets, stand_in, options, *, setup):
+def _run_chunk(index, params, roads, padded, speeds, valid_sets, stand_in, options, *, setup):
     def one(i):
-        return _member(i, params, roads, speeds, valid_sets, stand_in, options, setup)
+        return _member(i, params, roads, padded, speeds, valid_sets, stand_in, options, setup)
 
     return jax.vmap(one)(index)
 
@@ -323,8 +326,8 @@ def sweep(
         raise ValueError(f"{len(labels)} road labels for {n_r} roads")
     options = dict(simulate_options or {})
     options["throw"] = False
-    if chunk_size < 1:
-        raise ValueError("chunk_size must be at least 1")
+    if chunk_size < 1 or block_size < 1:
+        raise ValueError("chunk_size and block_size must be at least 1")
     # The layout and wheelbase checked once, concretely, on the first road and speed.
     wheel_inputs(jax.tree.map(lambda x: x[0], roads), speeds[0], layout=layout, wheelbase=wheelbase)
 
@@ -348,10 +351,15 @@ def sweep(
     behind = tuple(b * (0.0 if wheelbase is None else float(wheelbase)) for _, _, b in wheels)
     n_times = roads.elevation.shape[1]
 
+    padded, pad = None, 0
+    if stream:
+        most_behind = max(behind) / float(np.min(np.asarray(roads.spacing)))
+        padded, pad = padded_roads(roads.elevation, most_behind, int(block_size))
     setup = _MemberSetup(
         build=build, metrics=metrics, stream=stream, layout=layout,
         wheelbase=None if wheelbase is None else float(wheelbase), tracks=tracks,
         behind=behind, n_roads=n_r, n_speeds=n_s, n_times=n_times, block=int(block_size),
+        pad=pad,
     )  # fmt: skip
 
     devices = list(jax.devices() if devices is None else devices)
@@ -373,8 +381,9 @@ def sweep(
         if n_dev > 1:
             index = jax.device_put(index, sharding)
         values, success = _run_chunk(
-            index, params, roads, speeds, valid_sets, jnp.asarray(stand_in), options, setup=setup
-        )
+            index, params, roads, padded, speeds, valid_sets, jnp.asarray(stand_in), options,
+            setup=setup,
+        )  # fmt: skip
         n_valid = min(chunk, total - start)
         collected.append({k: np.asarray(v)[:n_valid] for k, v in values.items()})
         ok.append(np.asarray(success)[:n_valid])
