@@ -466,11 +466,11 @@ def floor_recursion(step_matrices, inputs, x0, n_peaks):
     import jax.numpy as jnp
 
     n = x0.shape[1]
-    s_t = jnp.swapaxes(step_matrices, 1, 2)
 
     def step(carry, r):
         x, squares, peaks = carry
-        out = jnp.einsum("bi,bij->bj", jnp.concatenate([x, r], axis=1), s_t)
+        # contracting each S's rows in memory order: faster on a CPU than a transposed copy
+        out = jnp.einsum("bji,bi->bj", step_matrices, jnp.concatenate([x, r], axis=1))
         y = out[:, n:]
         peaks = jnp.maximum(peaks, jnp.abs(y[:, 1 : 1 + n_peaks]))
         return (out[:, :n], squares + y * y, peaks), None

@@ -231,12 +231,12 @@ def streaming_ride_metrics(
     x0 = jnp.concatenate([q0, jnp.zeros_like(q0), jnp.zeros((n_w,), q0.dtype)])
     dtype = x0.dtype
 
-    s_t = s.T
-
     def step(carry, r_and_weight):
         x, squares, peaks = carry
         r, weight = r_and_weight
-        out = jnp.concatenate([x, r]) @ s_t
+        # S z, not z Sᵀ: under vmap a batched product contracting S's rows in memory order
+        # (measured faster on a CPU than against a transposed copy)
+        out = s @ jnp.concatenate([x, r])
         y = out[n_x:] * weight  # steps past the record's end count nothing
         peaks = jnp.maximum(peaks, jnp.abs(y[1 : 1 + n_def]))
         return (out[:n_x], squares + y * y, peaks), None
