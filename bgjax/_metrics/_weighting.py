@@ -18,6 +18,14 @@ modes `W(s) = Σ rᵢ / (s − pᵢ)` (all poles are simple), each mode's first-
 is summed in closed form into the discrete impulse response of the whole record, and that is
 applied by one FFT convolution: no loop over time, `O(N log N)`, and `jit`/`vmap`/`grad` work.
 
+**State space.** [`FrequencyWeighting.state_space`][] gives the same analog filter as a real
+state-space system (the sections in series, 2 states each), for recursions that weight as
+they go: discretised with [`bgjax.foh_discretisation`][] and started at rest, its recursion
+over the samples computes what the FFT route computes, to round-off, start transient
+included (both routes are causal, from rest at the first sample). [`bgjax.sweep`][] carries
+the Wk filter's states beside the car's this way, so that its comfort metric costs 8 states
+per step instead of an FFT of the record.
+
 Accuracy against the analog weighting for a sampled sine at `f` with sample interval `dt`: the
 linear interpolation between samples scales the magnitude by about `sinc²(f·dt)`, a relative
 error of about `(π·f·dt)²/3`: below 0.1 % for `f·dt < 0.017` (e.g. 17 Hz at 1 kHz), 1 % at
