@@ -45,10 +45,15 @@ class Config:
     run_seconds: float = 105.0
     transient_seconds: float = 5.0
     speed: float = 20.0
+    gradient: bool = True
 
     @classmethod
     def quick(cls) -> Config:
-        return cls(batch=8, pairs=2, runs=2, run_seconds=7.0, transient_seconds=2.0)
+        # The gradient's timing and the long time-domain runs are left out (SKIP): compiling
+        # them was most of the suite's time for this script; the spectral values' accuracy is
+        # tested against a numpy quadrature in tests/test_spectral.py.
+        return cls(batch=8, pairs=2, runs=0, run_seconds=7.0, transient_seconds=2.0,
+                   gradient=False)  # fmt: skip
 
 
 def run_benchmark(config: Config, progress=print) -> dict:
@@ -80,7 +85,8 @@ def run_benchmark(config: Config, progress=print) -> dict:
     gradient = jax.jit(jax.vmap(jax.grad(loss, argnums=(0, 1))))
     progress("compiling the spectral batch")
     jax.block_until_ready(forward(k_s, b_s))
-    jax.block_until_ready(gradient(k_s, b_s))
+    if config.gradient:
+        jax.block_until_ready(gradient(k_s, b_s))
 
     # one 10 s, 1 kHz simulation and its metrics
     road = bgjax.iso8608_profile(
@@ -101,12 +107,15 @@ def run_benchmark(config: Config, progress=print) -> dict:
         lambda: jax.block_until_ready(simulated(base, inputs)),
         config.pairs,
     )
-    progress("timing gradient against forward")
-    cost = paired_speedup(
-        lambda: jax.block_until_ready(forward(k_s, b_s)),
-        lambda: jax.block_until_ready(gradient(k_s, b_s)),
-        config.pairs,
-    )
+    skipped = {"speedup": None, "ratio_min": None, "ratio_max": None}
+    cost = skipped
+    if config.gradient:
+        progress("timing gradient against forward")
+        cost = paired_speedup(
+            lambda: jax.block_until_ready(forward(k_s, b_s)),
+            lambda: jax.block_until_ready(gradient(k_s, b_s)),
+            config.pairs,
+        )
 
     progress(f"{config.runs} time-domain runs of {config.run_seconds} s")
     spacing = 0.01
@@ -127,10 +136,11 @@ def run_benchmark(config: Config, progress=print) -> dict:
         )
         return bgjax.ride_metrics(base, kept)
 
-    samples = [run(key) for key in jax.random.split(jax.random.key(2), config.runs)]
+    samples = [run(key) for key in jax.random.split(jax.random.key(2), config.runs)] if (
+        config.runs) else []  # fmt: skip
     exact = bgjax.spectral_ride_metrics(base, config.speed, road_class="C", tracks=tracks)
     accuracy = {}
-    for name, value in exact.items():
+    for name, value in exact.items() if samples else ():
         if name not in samples[0]:
             continue
         values = np.array([float(s[name]) for s in samples])
@@ -161,13 +171,13 @@ def run_benchmark(config: Config, progress=print) -> dict:
         },
         "accuracy": accuracy,
         "max_abs_difference_in_standard_errors": max(
-            abs(a["difference_in_standard_errors"]) for a in accuracy.values()
+            (abs(a["difference_in_standard_errors"]) for a in accuracy.values()), default=None
         ),
         "targets": {
             "speedup_per_member_at_least": 50.0,
             "speedup_met": per_member["speedup"] >= 50.0,
             "gradient_over_forward_at_most": 3.0,
-            "gradient_met": cost["speedup"] <= 3.0,
+            "gradient_met": None if cost["speedup"] is None else cost["speedup"] <= 3.0,
         },
     }
 
@@ -183,7 +193,11 @@ def markdown_table(results: dict) -> str:
         f"| {s['speedup']:.1f}× | {s['ratio_min']:.1f}–{s['ratio_max']:.1f} |",
         f"| spectral per member | {s['spectral_s_per_member'] * 1e6:.1f} µs | |",
         f"| one simulate (10 s, 1 kHz) + ride_metrics | {s['simulate_s'] * 1e3:.2f} ms | |",
-        f"| gradient ÷ forward | {g['ratio']:.2f} | {g['ratio_min']:.2f}–{g['ratio_max']:.2f} |",
+        (
+            f"| gradient ÷ forward | {g['ratio']:.2f} | {g['ratio_min']:.2f}–{g['ratio_max']:.2f} |"
+            if g["ratio"] is not None
+            else "| gradient ÷ forward | SKIP (quick) | |"
+        ),
         "",
         "| metric | spectral | time domain (mean ± s.e.) | difference | in s.e. |",
         "|---|---|---|---|---|",
