@@ -1005,8 +1005,7 @@ def main(argv: list[str] | None = None) -> int:
         "--max-steps",
         type=int,
         default=None,
-        help="iteration limit (default: 100; 400 for runs without a road, whose "
-        "quasi-Newton fit takes more, cheaper steps)",
+        help="iteration limit (default: 100)",
     )
     p.add_argument("--starts", type=int, default=1, help="number of random starts")
     p.set_defaults(func=fit_command)

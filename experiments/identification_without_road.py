@@ -224,7 +224,8 @@ def study(seeds, *, duration: float, rate: float, with_road: bool = True, progre
 
 def per_iteration_ratio(seed: int, *, duration: float, rate: float, rounds: int = 5) -> dict:
     """Seconds per iteration of the two routes on the same run, in alternating rounds (each
-    fit compiled already): a road-free iteration is one likelihood and its gradient (BFGS),
+    fit compiled already): a road-free iteration is one Fisher-scoring step (the likelihood,
+    its gradient and the Fisher information from one forward-mode pass through the filter),
     a measured-road one a residual and its Jacobian (Levenberg–Marquardt). Per fit, the time
     between its first and last progress calls over the iterations between them."""
     import statistics
@@ -361,7 +362,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     classes = [r["road_class"] for r in fits["free"]]
     road_error = np.array([r["road_error_rms"] for r in fits["free"]])
     road_rms = np.array([r["road_rms"] for r in fits["free"]])
-    fit_ratio = free["median_seconds"] / given["median_seconds"]
+    # Each seed's two fits run one after the other: the ratio per seed, from the second on.
+    ratios = [a["seconds"] / b["seconds"] for a, b in zip(fits["free"][1:], fits["given"][1:])]
+    fit_ratio = float(np.median(ratios))
     targets = {
         "k_s, b_s within 1 % (road-free)": free["max_error"] <= 0.01,
         "coverage >= 85 % (road-free)": free["coverage"] >= 0.85,
@@ -376,7 +379,8 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
                              "max": float(road_error.max()),
                              "true_road_rms_median": float(np.median(road_rms)),
                              "band_cycles_per_m": list(BAND)},
-        "fit_time_ratio": fit_ratio, "per_iteration": iteration, "targets": targets,
+        "fit_time_ratio": fit_ratio, "fit_time_ratio_range": [min(ratios), max(ratios)],
+        "per_iteration": iteration, "targets": targets,
         "band_limited_roads": {
             name: {**summarise(f["free"]),
                    "roughness_over_truth": [r["roughness"] / ISO8608_ROUGHNESS[ROAD_CLASS]
@@ -409,7 +413,9 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         f"{1e3 * np.median(road_error):.2f} mm, max {1e3 * road_error.max():.2f} mm (true "
         f"road's RMS in the band: median {1e3 * np.median(road_rms):.2f} mm)",
         f"- time per fit: road-free {free['median_seconds']:.2f} s, road given "
-        f"{given['median_seconds']:.2f} s (median from the second run on): {fit_ratio:.2f}×",
+        f"{given['median_seconds']:.2f} s (medians from the second run on); per run, "
+        f"road-free over road given: median {fit_ratio:.2f}× (runs {min(ratios):.2f}–"
+        f"{max(ratios):.2f}×)",
         f"- per iteration (likelihood + gradient against residual + Jacobian, "
         f"{iteration['rounds']} alternating rounds on run 0): {1e3 * iteration['road_free_s']:.1f}"
         f" ms against {1e3 * iteration['road_given_s']:.1f} ms, {iteration['ratio']:.2f}× "

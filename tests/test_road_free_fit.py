@@ -4,6 +4,7 @@ with numpy/scipy (never `bgjax.simulate`)."""
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -93,6 +94,44 @@ def test_steady_likelihood_equals_dense_gaussian_density():
     assert sign > 0
     np.testing.assert_allclose(float(value), reference, rtol=1e-9)
     assert standardised.shape == (n_t, n_y)
+
+
+def _recursion_numpy(f, g, c, y):
+    """`ν_k = y_k − C ŝ_k`, `ŝ_{k+1} = F ŝ_k + G y_k`, `ŝ_0 = 0`, one sample at a time."""
+    s = np.zeros(f.shape[0])
+    nu = np.zeros_like(y)
+    for k in range(y.shape[0]):
+        nu[k] = y[k] - c @ s
+        s = f @ s + g @ y[k]
+    return nu
+
+
+def test_filter_recursion_derivatives_against_finite_differences():
+    """The innovations' own derivative rule, forward and reverse, against central
+    differences of a numpy recursion."""
+    rng = np.random.default_rng(11)
+    n_s, n_y, n_t = 6, 3, 200
+    q, _ = np.linalg.qr(rng.normal(size=(n_s, n_s)))
+    f = 0.9 * q @ np.diag(rng.uniform(0.3, 1.0, n_s)) @ q.T
+    g, c = rng.normal(size=(n_s, n_y)), rng.normal(size=(n_y, n_s))
+    y = rng.normal(size=(n_t, n_y))
+    primals = (f, g, c, y)
+    tangents = tuple(rng.normal(size=x.shape) for x in primals)
+    h = 1e-6
+    plus = _recursion_numpy(*(x + h * t for x, t in zip(primals, tangents)))
+    minus = _recursion_numpy(*(x - h * t for x, t in zip(primals, tangents)))
+    reference = (plus - minus) / (2 * h)
+    nu, d_nu = jax.jvp(lambda *a: ss._filter_recursion(*a)[0], tuple(map(jnp.asarray, primals)),
+                       tuple(map(jnp.asarray, tangents)))  # fmt: skip
+    np.testing.assert_allclose(np.asarray(nu), _recursion_numpy(*primals), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(d_nu), reference, rtol=1e-6,
+                               atol=1e-7 * np.abs(reference).max())  # fmt: skip
+    # Reverse mode: ⟨w, J t⟩ = ⟨Jᵀ w, t⟩ for a weight w on the innovations.
+    w = rng.normal(size=y.shape)
+    grads = jax.grad(lambda *a: jnp.sum(w * ss._filter_recursion(*a)[0]), argnums=(0, 1, 2, 3))(
+        *map(jnp.asarray, primals))  # fmt: skip
+    directional = sum(float(np.sum(np.asarray(gr) * t)) for gr, t in zip(grads, tangents))
+    np.testing.assert_allclose(directional, float(np.sum(w * reference)), rtol=1e-6)
 
 
 EDGED_BAND = (0.011, 2.83)  # ISO 8608's tabulated band, as `iso8608_profile` synthesises
@@ -189,6 +228,53 @@ def _road_free(ts, measured, speed=12.0, channels=QC_CHANNELS, name="run"):
                          speed=speed)  # fmt: skip
 
 
+def test_scoring_terms_and_observed_information_against_finite_differences():
+    """The scoring step's gradient and Fisher information (Harvey's formula assembled here in
+    numpy from central differences of the innovations and their covariance), and the
+    observed information, against finite differences of the likelihood and its gradient."""
+    from bgjax._identify import _road_free_fit as rff
+
+    ts, _, measured = _quarter_run(8, duration=8.0, rate=50.0)
+    problem, _ = rff.road_free_problem(bgjax.QuarterCar(**QUARTER), [_road_free(ts, measured)],
+                                       free=["k_s", "b_s"])  # fmt: skip
+    rng = np.random.default_rng(2)
+    theta = jnp.asarray(rng.uniform(-0.2, 0.2, problem.n_theta))
+    f, g, info = (np.asarray(x) for x in rff._scoring_terms(theta, problem))
+    skip = int(problem.skips[0])
+
+    def nll(th):
+        return float(problem.negative_log_likelihood(jnp.asarray(th)))
+
+    def innovations(th):
+        ((_, kf),) = problem.filters(jnp.asarray(th))
+        nu = np.asarray(ss.steady_innovations(kf, problem.measured[0]))[skip:]
+        factor = np.asarray(kf.innovation_factor)
+        return nu, factor @ factor.T
+
+    n, h = problem.n_theta, 1e-5
+    assert np.isclose(f, nll(theta), rtol=1e-12)
+    nu, cov = innovations(theta)
+    inv = np.linalg.inv(cov)
+    grad_fd, d_nu, d_cov = np.zeros(n), [], []
+    for i in range(n):
+        e = h * np.eye(n)[i]
+        grad_fd[i] = (nll(theta + e) - nll(theta - e)) / (2 * h)
+        (nu_p, cov_p), (nu_m, cov_m) = innovations(theta + e), innovations(theta - e)
+        d_nu.append((nu_p - nu_m) / (2 * h))
+        d_cov.append((cov_p - cov_m) / (2 * h))
+    np.testing.assert_allclose(g, grad_fd, rtol=1e-5, atol=1e-6 * np.abs(grad_fd).max())
+    harvey = np.array([[np.einsum("kj,jl,kl->", d_nu[i], inv, d_nu[j])
+                        + 0.5 * nu.shape[0] * np.trace(inv @ d_cov[i] @ inv @ d_cov[j])
+                        for j in range(n)] for i in range(n)])  # fmt: skip
+    np.testing.assert_allclose(info, harvey, rtol=1e-5, atol=1e-6 * np.abs(harvey).max())
+    hessian = np.asarray(rff._observed_information(theta, problem))
+    grad = jax.jit(jax.grad(problem.negative_log_likelihood))
+    steps = h * np.eye(n)
+    columns = [(np.asarray(grad(theta + e)) - np.asarray(grad(theta - e))) / (2 * h) for e in steps]
+    np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5,
+                               atol=1e-6 * np.abs(hessian).max())  # fmt: skip
+
+
 def test_road_free_fit_refuses_options_it_cannot_honour_and_mixed_runs():
     ts, _, measured = _quarter_run(5, duration=5.0, rate=50.0)
     run = _road_free(ts, measured)
@@ -224,6 +310,66 @@ def test_road_class_letters_follow_the_iso_bands():
     assert road_class_of(256e-6) == "C"
     assert road_class_of(256e-6 * 1.9) == "C" and road_class_of(256e-6 * 2.1) == "D"
     assert road_class_of(1e-9) == "A" and road_class_of(1.0) == "H"
+
+
+HALF_CHANNELS = ("heave_acceleration", "roll_acceleration", "suspension_deflection_1",
+                 "suspension_deflection_2", "unsprung_acceleration_1",
+                 "unsprung_acceleration_2")  # fmt: skip
+
+
+def test_road_free_half_car_recovers_both_sides_and_the_road_class():
+    """The roll-plane half car (two tracks, no delay): a run generated here with scipy from
+    the model's `M`, `T`, `T_road`, `k`, `b` on exact ISO 8608 white-slope tracks, starting at
+    rest on the road; `k_1, k_2, b_1, b_2` from 25 % off come back within 3 %, inside four
+    standard deviations, and the road class is found."""
+    from experiments._reference import iso8608_markov_track
+
+    rng = np.random.default_rng(21)
+    car = bgjax.example_half_car()
+    lm = car.linear_model()
+    mass, t, t_road = (np.asarray(x) for x in (lm.mass, lm.transformer, lm.road_transformer))
+    k, b = np.asarray(lm.stiffness), np.asarray(lm.damping)
+    mi, n_q = np.linalg.inv(mass), mass.shape[0]
+    a = np.block([[np.zeros((n_q, n_q)), np.eye(n_q)],
+                  [-mi @ t.T @ (k[:, None] * t), -mi @ t.T @ (b[:, None] * t)]])  # fmt: skip
+    b_z = np.vstack([np.zeros((n_q, 2)), mi @ t.T @ (k[:, None] * t_road)])
+    b_v = np.vstack([np.zeros((n_q, 2)), mi @ t.T @ (b[:, None] * t_road)])
+    speed, rate, duration = 15.0, 100.0, 20.0
+    ts = np.arange(int(duration * rate) + 1) / rate
+    road = np.stack([iso8608_markov_track(rng, "C", 20.0 + speed * ts) for _ in range(2)], axis=1)
+    q0 = np.linalg.solve(t.T @ (k[:, None] * t), t.T @ (k[:, None] * t_road) @ road[0])
+    x0 = np.concatenate([q0, np.zeros(n_q)])  # at rest on the road
+    system = scipy.signal.StateSpace(a, b_z + a @ b_v, np.eye(2 * n_q), b_v)
+    _, x, _ = scipy.signal.lsim(system, road, ts, X0=x0 - b_v @ road[0])
+    slope = np.vstack([np.diff(road, axis=0) * rate, np.zeros((1, 2))])
+    xdot = x @ a.T + road @ b_z.T + slope @ b_v.T
+    coordinate = {c: i for i, c in enumerate(lm.coordinates)}
+    deflection = x[:, :n_q] @ t.T - road @ t_road.T
+    suspension = [lm.elements.index(f"suspension_{j}") for j in (1, 2)]
+    clean = np.column_stack([xdot[:, n_q + coordinate["heave"]], xdot[:, n_q + coordinate["roll"]],
+                             deflection[:, suspension[0]], deflection[:, suspension[1]],
+                             xdot[:, n_q + coordinate["wheel_1"]],
+                             xdot[:, n_q + coordinate["wheel_2"]]])  # fmt: skip
+    measured = clean + 0.05 * clean.std(axis=0) * rng.normal(size=clean.shape)
+    units = ("m/s^2", "rad/s^2", "m", "m", "m/s^2", "m/s^2")
+    run = bgjax.RideRun(None, jnp.asarray(measured), HALF_CHANNELS, units, name="half",
+                        time=jnp.asarray(ts), speed=speed)  # fmt: skip
+    names = ("k_1", "k_2", "b_1", "b_2")
+    truth = np.array([float(getattr(car, n)) for n in names])
+    start = eqx_tree_at(car, names, truth * np.array([1.25, 0.75, 0.75, 1.25]))
+    res = bgjax.fit(start, run, free=list(names))
+    assert res.converged
+    np.testing.assert_allclose(res.estimate, truth, rtol=0.03)
+    assert np.all(np.abs(res.estimate - truth) <= 4 * res.std)
+    assert res.road_estimates[0].road_class == "C"
+    assert res.road_estimates[0].road.shape == (ts.size, 2)
+
+
+def eqx_tree_at(model, names, values):
+    import equinox as eqx
+
+    return eqx.tree_at(lambda m: tuple(getattr(m, n) for n in names), model,
+                       tuple(jnp.asarray(v) for v in values))  # fmt: skip
 
 
 @pytest.fixture(scope="module")

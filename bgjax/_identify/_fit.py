@@ -302,9 +302,9 @@ def fit(
     - `starts`, `n_starts`, `spread`, `key`: multi-start. Explicit start values (mappings
       path → value), or `n_starts` random starts at `p·exp(U(−spread, spread))` around the
       model's values; all starts are solved at once with `vmap` and the best one is kept.
-    - `max_steps`, `rtol`, `atol`: the solver's limits and tolerances (`max_steps` default:
-      100 for the least-squares fits, 400 for the quasi-Newton likelihood fit of runs without
-      a road, which takes more, cheaper steps).
+    - `max_steps`, `rtol`, `atol`: the solver's limit (default 100) and tolerances. Runs
+      without a road are fitted by Fisher scoring, which stops when its next step would be
+      below a hundredth of the estimates' standard errors; `rtol`, `atol` do not apply there.
     - `identifiability_threshold`: relative singular value of the log-parameter Jacobian below
       which a direction counts as not identifiable.
     - `simulate_options`: passed to [`bgjax.simulate`][] (e.g. `method="diffrax"`).
@@ -585,9 +585,9 @@ def _fit_without_road(
             "stationary prior, the intervals from the observed information)"
         )
     options = {} if road_band is None else {"road_band": road_band}
-    max_steps = 400 if max_steps is None else max_steps
+    max_steps = 100 if max_steps is None else max_steps
     fields = fit_without_road(model, runs, free=free, warmup=warmup, max_steps=max_steps,
-                              rtol=rtol, progress=progress, **options)  # fmt: skip
+                              progress=progress, **options)  # fmt: skip
     return FitResult(**fields, state_names=_state_names(model))
 
 

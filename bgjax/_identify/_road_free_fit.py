@@ -19,10 +19,12 @@ The filter runs in its steady state (`_steady_state`): its covariance is the sol
 Riccati equation, differentiated implicitly, so one likelihood is one DARE solve and one
 `lax.scan` of matrix-vector products over the samples. The first samples of each run, while
 the filter forgets its start (`warmup_samples`), are left out: the likelihood is that of the
-rest given them. The minimiser is optimistix's BFGS on the mean negative log-likelihood per
-measured value; the intervals come from the observed information, the Hessian of the
-negative log-likelihood at the optimum (forward-over-reverse autodiff), which for a correct
-model is the inverse covariance of the maximum-likelihood estimate.
+rest given them. The likelihood is maximised by Fisher scoring (`_fisher_scoring`): the
+innovations' derivatives along every coordinate of θ come from one forward-mode pass, and
+give the gradient and the Fisher information together; a handful of damped scoring steps
+converge. The intervals come from the observed information, the Hessian of the negative
+log-likelihood at the optimum (forward-over-reverse autodiff), which for
+a correct model is the inverse covariance of the maximum-likelihood estimate.
 
 What it assumes: constant speed per run; the road heights of the two tracks independent of
 each other; white sensor noise, independent between channels; the channels from static
@@ -39,8 +41,8 @@ from collections.abc import Sequence
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
-import optimistix as optx
 
 from .._models import FullCar, HalfCar, NonlinearHalfCar, QuarterCar
 from .._roads import WheelInputs, iri
@@ -51,7 +53,13 @@ from .._roads._iso8608 import (
 from ._data import RideRun
 from ._parameters import ParameterSpace
 from ._road_free import channel_model, road_state_space
-from ._steady_state import steady_filter, steady_log_likelihood, steady_smoother, warmup_samples
+from ._steady_state import (
+    steady_filter,
+    steady_innovations,
+    steady_log_likelihood,
+    steady_smoother,
+    warmup_samples,
+)
 from ._uncertainty import whiteness as _whiteness
 
 __all__ = ["BAND", "RoadEstimateResult", "fit_without_road", "road_class_of"]
@@ -179,6 +187,10 @@ class RoadFreeProblem(eqx.Module):
     def n_vehicle(self) -> int:
         return self.space.size
 
+    @property
+    def n_theta(self) -> int:
+        return self.space.size + len(self.measured) + self.noise0.size
+
     def split(self, theta):
         n_v, n_r = self.n_vehicle, len(self.measured)
         return theta[:n_v], theta[n_v : n_v + n_r], theta[n_v + n_r :]
@@ -186,13 +198,14 @@ class RoadFreeProblem(eqx.Module):
     def vehicle(self, theta_vehicle):
         return self.space.apply(self.model, self.space.to_physical(theta_vehicle))
 
-    def filters(self, theta):
+    def filters(self, theta, runs: Sequence[int] | None = None):
+        """`(system, steady filter)` of each run (of `runs`, default all) at `θ`."""
         theta_v, log_rough, log_noise = self.split(theta)
         model = self.vehicle(theta_v)
         roughness = self.roughness0 * jnp.exp(log_rough)
         noise = self.noise0 * jnp.exp(log_noise)
         out = []
-        for i in range(len(self.measured)):
+        for i in range(len(self.measured)) if runs is None else runs:
             system = road_state_space(
                 model,
                 dt=self.dts[i],
@@ -220,68 +233,102 @@ def _filters(theta, problem: RoadFreeProblem):
 
 
 @eqx.filter_jit
-def _values_and_gradients(thetas, problem: RoadFreeProblem):
-    """The negative log-likelihood and its gradient at each row of `thetas`. The fit calls it
-    with a fixed number of rows (the point and its `2n` central-difference neighbours), so
-    the start's check, the preconditioner and the observed information share one program."""
-    return jax.vmap(jax.value_and_grad(problem.negative_log_likelihood))(thetas)
-
-
-def _hessian(theta, problem: RoadFreeProblem):
-    """`(f(θ), ∇f(θ), ∇²f(θ))`, the Hessian by central differences of the exact gradient:
-    step `h = 1e-4` per coordinate (θ holds logarithms, so a relative step of 1e-4), error
-    `O(h²)` ≈ 1e-8 of its entries, against the cost of compiling forward-over-reverse
-    derivatives of the whole filter (several times the gradient's program)."""
-    theta = np.asarray(theta)
-    n = theta.size
-    h = 1e-4
-    points = np.concatenate([theta[None], theta + h * np.eye(n), theta - h * np.eye(n)])
-    values, grads = (np.asarray(x) for x in _values_and_gradients(jnp.asarray(points), problem))
-    hessian = (grads[1 : n + 1] - grads[n + 1 :]) / (2 * h)
-    return values[0], grads[0], 0.5 * (hessian + hessian.T)
-
-
-def _preconditioner(hessian) -> np.ndarray:
-    """`T` with `Tᵀ |H| T = I` (`|H|`: the eigenvalues' magnitudes, floored at 1e-10 of the
-    largest): BFGS in `u`, `θ = θ0 + T u`, starts from the identity as its inverse Hessian,
-    so in these coordinates it starts close to Newton's step instead of a gradient step on
-    parameters whose curvatures differ by orders of magnitude."""
-    lam, vectors = np.linalg.eigh(hessian)
-    magnitude = np.maximum(np.abs(lam), 1e-10 * np.max(np.abs(lam)))
-    return vectors / np.sqrt(magnitude)[None, :]
-
-
-class _Preconditioned(eqx.Module):
-    """The minimiser's objective in preconditioned coordinates: the mean negative
-    log-likelihood per measured value at `θ = origin + transform @ u`."""
-
-    problem: RoadFreeProblem
-    origin: jax.Array
-    transform: jax.Array
-
-    def theta(self, u):
-        return self.origin + self.transform @ u
-
-    def __call__(self, u, args):
-        mean = self.problem.negative_log_likelihood(self.theta(u)) / self.problem.n_values
-        return mean, None
-
-
-_OPTIONS, _TAGS = {}, frozenset()
+def _observed_information(theta, problem: RoadFreeProblem):
+    """The Hessian of the negative log-likelihood at `θ`, forward-over-reverse: the
+    innovations' recursion and the Riccati solution carry their own derivative rules
+    (`_steady_state`), so its cost is a few gradients', not one gradient per coordinate."""
+    hessian = jax.jacfwd(jax.grad(problem.negative_log_likelihood))(theta)
+    return 0.5 * (hessian + hessian.T)
 
 
 @eqx.filter_jit
-def _init(solver, fn: _Preconditioned, u):
-    f_struct, aux_struct = jax.eval_shape(lambda: fn(u, None))
-    return solver.init(fn, u, None, _OPTIONS, f_struct, aux_struct, _TAGS)
+def _scoring_terms(theta, problem: RoadFreeProblem):
+    """`(f, g, I)` at `θ`: the negative log-likelihood, its gradient, and the Fisher
+    information with the sample's innovation derivatives (Harvey 1989, §3.4),
+
+        I_ij = Σ_k ∂_iν_kᵀ S⁻¹ ∂_jν_k + (N/2) tr(S⁻¹ ∂_iS S⁻¹ ∂_jS),
+        g_i  = Σ_k ∂_iν_kᵀ S⁻¹ ν_k + (N/2) tr(S⁻¹ ∂_iS) − ½ Σ_k ν_kᵀ S⁻¹ ∂_iS S⁻¹ ν_k,
+
+    summed over the runs' used samples (`N` of them per run), all from one forward-mode
+    pass: the innovations' and their covariance's derivatives along the `n` coordinates."""
+    f = jnp.zeros(())
+    g = jnp.zeros_like(theta)
+    info = jnp.zeros((theta.size, theta.size), theta.dtype)
+    for i, y in enumerate(problem.measured):
+
+        def innovations(th, i=i, y=y):
+            _, kf = problem.filters(th, runs=(i,))[0]
+            nu = steady_innovations(kf, y)
+            factor = kf.innovation_factor
+            return (nu, factor @ factor.T), (nu, factor)
+
+        (d_nu, d_cov), (nu, factor) = jax.jacfwd(innovations, has_aux=True)(theta)
+        n_t, n_y = nu.shape
+        used = (jnp.arange(n_t) >= problem.skips[i]).astype(nu.dtype)
+        n_used = jnp.sum(used)
+        # Standardised: e = L⁻¹ν, E_i = L⁻¹∂_iν, M_i = L⁻¹ ∂_iS L⁻ᵀ.
+        e = jsl.solve_triangular(factor, nu.T, lower=True).T * used[:, None]
+        big_e = jnp.einsum("jl,kli->kji", jnp.linalg.inv(factor), d_nu) * used[:, None, None]
+        m = jsl.solve_triangular(factor, d_cov.reshape(n_y, -1), lower=True).reshape(d_cov.shape)
+        m = jsl.solve_triangular(factor, jnp.moveaxis(m, 0, 1).reshape(n_y, -1), lower=True)
+        m = jnp.moveaxis(m.reshape(d_cov.shape), 0, 1)  # (n_y, n_y, n), L⁻¹ dS L⁻ᵀ
+        scatter = e.T @ e
+        log_det = jnp.sum(jnp.log(jnp.diagonal(factor))) + 0.5 * n_y * math.log(2.0 * math.pi)
+        f = f + 0.5 * jnp.sum(e**2) + n_used * log_det
+        g = g + (jnp.einsum("kj,kji->i", e, big_e)
+                 + 0.5 * n_used * jnp.einsum("jji->i", m)
+                 - 0.5 * jnp.einsum("jl,jli->i", scatter, m))  # fmt: skip
+        flat = big_e.reshape(-1, theta.size)
+        info = info + flat.T @ flat + 0.5 * n_used * jnp.einsum("jli,jlm->im", m, m)
+    return f, g, 0.5 * (info + info.T)
 
 
-@eqx.filter_jit
-def _step(solver, fn: _Preconditioned, u, state):
-    u, state, _ = solver.step(fn, u, None, _OPTIONS, state, _TAGS)
-    done, result = solver.terminate(fn, u, None, _OPTIONS, state, _TAGS)
-    # The loss at the last accepted point, which the step has evaluated already.
-    return u, state, done, result == optx.RESULTS.successful, state.f_info.f
+def _fisher_scoring(problem: RoadFreeProblem, theta0, *, max_steps, tolerance, progress):
+    """Maximum likelihood by Fisher scoring with Levenberg–Marquardt damping: the step
+    `δ = −(I + λ diag I)⁻¹ g` (`_scoring_terms`), accepted where the likelihood gains at
+    least a small part of what the quadratic model predicts, `λ` adapted as in Nielsen
+    (1999). Scoring converges in a handful of steps where BFGS needs a hundred (its first
+    steps know nothing of the curvatures, which differ by orders of magnitude between
+    stiffnesses, dampings and noise variances). Stops when the step is below `tolerance`
+    standard errors: the next scoring step `δ = −I⁻¹ g` from the accepted point (with
+    `I⁻¹` the covariance of the estimate, `δᵀ I δ = gᵀ I⁻¹ g`). Returns `(θ, history, n,
+    converged, reason)`, the history the mean negative log-likelihood per measured value."""
+    n_values = float(problem.n_values)
+    theta = jnp.asarray(theta0)
+    f, g, info = (np.asarray(x) for x in _scoring_terms(theta, problem))
+    if not (np.isfinite(f) and np.all(np.isfinite(g)) and np.all(np.isfinite(info))):
+        raise ValueError("the likelihood is not finite at the start values")
+    history = [float(f) / n_values]
+    damping, growth = 1e-3, 2.0
+    reason, converged, n = "maximum number of steps reached", False, 0
+    for n in range(1, max_steps + 1):
+        scale = np.maximum(np.diag(info), 1e-12 * np.max(np.diag(info)))
+        step = -np.linalg.solve(info + damping * np.diag(scale), g)
+        predicted = -(g @ step + 0.5 * step @ info @ step)
+        trial = theta + jnp.asarray(step)
+        f_new, g_new, info_new = (np.asarray(x) for x in _scoring_terms(trial, problem))
+        ratio = (f - f_new) / predicted if predicted > 0 else -1.0
+        finite = np.isfinite(f_new) and np.all(np.isfinite(g_new)) and np.all(np.isfinite(info_new))
+        if finite and ratio > 1e-4:
+            theta, f, g, info = trial, f_new, g_new, info_new
+            damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+            growth = 2.0
+            history.append(float(f) / n_values)
+            if progress is not None:
+                progress(n, history[-1])
+            if float(g @ np.linalg.lstsq(info, g, rcond=None)[0]) <= tolerance**2:
+                reason, converged = "converged (the step is below the estimate's precision)", True
+                break
+        else:
+            damping *= growth
+            growth *= 2.0
+            history.append(history[-1])
+            if progress is not None:
+                progress(n, history[-1])
+            if damping > 1e16:
+                reason = "failed: no step improves the likelihood"
+                break
+    return theta, history, n, converged, reason
 
 
 @eqx.filter_jit
@@ -302,20 +349,17 @@ def _smoothed(filters, problem: RoadFreeProblem):
     return out
 
 
-def fit_without_road(
+def road_free_problem(
     model,
     runs: Sequence[RideRun],
     *,
     free,
     warmup: float | Sequence[float] | None = None,
     road_band: tuple[float, float | None] = BAND,
-    max_steps: int = 200,
-    rtol: float = 1e-8,
-    atol: float = 1e-8,
-    progress=None,
-):
-    """The maximum-likelihood fit of [`bgjax.fit`][] for runs without a road (module
-    docstring); `fit` calls it. Returns `(FitResult fields as a dict)`."""
+) -> tuple[RoadFreeProblem, list[str]]:
+    """The likelihood of road-free runs (`RoadFreeProblem`) with its start `θ = 0` fixing the
+    filters' warm-up and the Riccati solver's doublings, and the names of the noise
+    variances' channels (θ's last block), after checking the model, the band and the runs."""
     if isinstance(model, NonlinearHalfCar):
         raise ValueError(
             "a fit without a measured road needs a linear vehicle; the nonlinear-geometry half "
@@ -420,31 +464,31 @@ def fit_without_road(
     needed = math.log2(30.0 / max(-math.log(min(radius, 1 - 1e-12)), 1e-12)) + 3
     problem = build(int(min(max(10 * math.ceil(needed / 10), _MIN_DOUBLINGS), 40)), skips)
 
-    value0, _, hessian0 = _hessian(theta0, problem)
-    if not np.isfinite(value0) or not np.all(np.isfinite(hessian0)):
-        raise ValueError("the likelihood is not finite at the start values")
-    fn = _Preconditioned(problem, theta0, jnp.asarray(
-        _preconditioner(hessian0 / float(problem.n_values))))  # fmt: skip
-    solver = optx.BFGS(rtol=rtol, atol=atol)
-    u = jnp.zeros_like(theta0)
-    state = _init(solver, fn, u)
-    history = [float(value0) / float(problem.n_values)]
-    reason, converged, n = "maximum number of steps reached", False, 0
-    for n in range(1, max_steps + 1):
-        u, state, done, ok, loss = _step(solver, fn, u, state)
-        history.append(float(loss))
-        if progress is not None:
-            progress(n, float(loss))
-        if not np.isfinite(float(loss)):
-            reason = "the likelihood became non-finite"
-            break
-        if bool(done):
-            converged = bool(ok)
-            reason = "converged (relative and absolute tolerances met)" if converged else "failed"
-            break
-    theta = fn.theta(u)
+    return problem, noise_names
 
-    _, _, hessian = _hessian(theta, problem)
+
+def fit_without_road(
+    model,
+    runs: Sequence[RideRun],
+    *,
+    free,
+    warmup: float | Sequence[float] | None = None,
+    road_band: tuple[float, float | None] = BAND,
+    max_steps: int = 100,
+    tolerance: float = 1e-2,
+    progress=None,
+):
+    """The maximum-likelihood fit of [`bgjax.fit`][] for runs without a road (module
+    docstring); `fit` calls it. Returns `(FitResult fields as a dict)`."""
+    problem, noise_names = road_free_problem(model, runs, free=free, warmup=warmup,
+                                             road_band=road_band)  # fmt: skip
+    space, dts, speeds = problem.space, problem.dts, problem.speeds
+    skips = [int(k) for k in np.asarray(problem.skips)]
+    theta0 = jnp.zeros(problem.n_theta)
+    theta, history, n, converged, reason = _fisher_scoring(
+        problem, theta0, max_steps=max_steps, tolerance=tolerance, progress=progress)  # fmt: skip
+
+    hessian = np.asarray(_observed_information(theta, problem))
     eigenvalues = np.linalg.eigvalsh(hessian)
     cov_theta = np.linalg.pinv(hessian)
     n_v = space.size

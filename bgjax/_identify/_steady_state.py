@@ -44,6 +44,7 @@ from ._road_free import RoadStateSpace, _decorrelated, _symmetric
 __all__ = [
     "SteadyFilter",
     "steady_filter",
+    "steady_innovations",
     "steady_log_likelihood",
     "steady_smoother",
     "warmup_samples",
@@ -146,15 +147,48 @@ def steady_filter(
     )
 
 
+def steady_innovations(kf: SteadyFilter, measured: Float[Array, "n_times n_y"]) -> Array:
+    """The innovations `ν_k = y_k − C ŝ_k` of the steady filter, from `ŝ_0 = 0`."""
+    return _innovations(kf, measured)[0]
+
+
 def _innovations(kf: SteadyFilter, measured):
     """Innovations `ν_k = y_k − C ŝ_k` and predicted states `ŝ_k`, from `ŝ_0 = 0`."""
+    return _filter_recursion(kf.closed_loop, kf.data_input, kf.output, measured)
 
-    def step(state, y):
-        return kf.closed_loop @ state + kf.data_input @ y, (y - kf.output @ state, state)
 
-    zero = jnp.zeros(kf.closed_loop.shape[0], measured.dtype)
-    _, (innovations, predicted) = jax.lax.scan(step, zero, measured)
-    return innovations, predicted
+def _linear_recursion(transfer, inputs):
+    """`x_k` for `k = 0..n−1` of `x_{k+1} = A x_k + u_k`, `x_0 = 0` (rows of `inputs`)."""
+
+    def step(x, u):
+        return transfer @ x + u, x
+
+    zero = jnp.zeros(transfer.shape[0], inputs.dtype)
+    return jax.lax.scan(step, zero, inputs)[1]
+
+
+@jax.custom_jvp
+def _filter_recursion(closed_loop, data_input, output, measured):
+    """`(ν, Ŝ)` of the steady filter `ŝ_{k+1} = F ŝ_k + G y_k`, `ν_k = y_k − C ŝ_k`.
+
+    Its derivative (`_filter_recursion_jvp`) is the same recursion driven by
+    `dF ŝ_k + dG y_k + G dy_k`, formed for all samples at once as matrix products: the
+    recursion's own derivative would form `dF ŝ_k` sample by sample, and its transpose
+    (reverse mode) would accumulate the outer products `λ_{k+1} ŝ_kᵀ` into `dF` one sample at
+    a time, a memory-bound update of the whole matrix per sample."""
+    predicted = _linear_recursion(closed_loop, measured @ data_input.T)
+    return measured - predicted @ output.T, predicted
+
+
+@_filter_recursion.defjvp
+def _filter_recursion_jvp(primals, tangents):
+    closed_loop, data_input, output, measured = primals
+    d_closed, d_input, d_output, d_measured = tangents
+    innovations, predicted = _filter_recursion(*primals)
+    drive = predicted @ d_closed.T + measured @ d_input.T + d_measured @ data_input.T
+    d_predicted = _linear_recursion(closed_loop, drive)
+    d_innovations = d_measured - predicted @ d_output.T - d_predicted @ output.T
+    return (innovations, predicted), (d_innovations, d_predicted)
 
 
 def steady_log_likelihood(
