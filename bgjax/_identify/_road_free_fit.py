@@ -54,6 +54,7 @@ from ._data import RideRun
 from ._parameters import ParameterSpace
 from ._road_free import channel_model, road_state_space
 from ._steady_state import (
+    stationary_covariance,
     steady_filter,
     steady_innovations,
     steady_log_likelihood,
@@ -74,8 +75,12 @@ _MAX_ROAD_STATES = 400
 _MIN_DOUBLINGS = 20
 _Z95 = 1.959963984540054
 # The filter's start-up is left out until its effect on a standardised innovation is below
-# this (a start one standard deviation off).
-_WARMUP_TOLERANCE = 0.05
+# this, for a start one unconditional standard deviation off (`warmup_samples`). By then the
+# observable modes have decayed (about 1 s for a car); what remains are slow modes the data
+# barely see (the whole car following the road's long waves), whose small, smooth effect
+# does not bias the suspension's parameters: a tighter tolerance (0.05) waits for them, about
+# 9 s, and gave estimates alike with larger intervals on five 30 s runs.
+_WARMUP_TOLERANCE = 0.25
 
 
 def road_class_of(roughness: float) -> str:
@@ -446,10 +451,10 @@ def road_free_problem(
     if len(warmups) != len(runs):
         raise ValueError(f"warmup needs one value per run ({len(runs)}), got {len(warmups)}")
     radius = 0.0
-    for i, ((_, kf), run) in enumerate(zip(_filters(theta0, probe), runs)):
+    for i, ((system, kf), run) in enumerate(zip(_filters(theta0, probe), runs)):
         n_t = run.measured.shape[0]
         if warmups[i] is None:
-            skip = warmup_samples(kf, n_t, _WARMUP_TOLERANCE)
+            skip = warmup_samples(kf, n_t, _WARMUP_TOLERANCE, stationary_covariance(system))
         else:
             skip = int(math.ceil(float(warmups[i]) / dts[i] - 1e-9))
         if n_t - skip < 100:

@@ -9,11 +9,11 @@ solution `P` of the discrete algebraic Riccati equation (DARE)
 (of the decorrelated model, [`bgjax._identify._road_free`]). Started from that covariance
 the filter stays there: it is one linear time-invariant recursion, `n²` operations per sample
 instead of the `n³` of a covariance update, and the log-likelihood it gives is *exact* for a
-first state drawn with that covariance (the filter's stationary prior). A run that starts
-from another state (the car at rest) differs in its first samples only, by the filter's
-start-up `S^{-1/2} C F^k P^{1/2}`, which decays with the closed-loop filter `F`: those samples
-are left out of the likelihood (`warmup_samples`: until the start-up is below 1 % of an
-innovation's standard deviation), which makes it the likelihood of the rest given them.
+first state drawn with that covariance. A run that starts from another state (the car at
+rest) differs in its first samples only, by the filter's start-up `S^{-1/2} C F^k Σ₀^{1/2}`
+(`Σ₀` the start's covariance, of the order of the state's unconditional one), which decays
+with the closed-loop filter `F`: those samples are left out of the likelihood
+(`warmup_samples`), which makes it the likelihood of the rest given them.
 
 **The DARE** is solved by the structure-preserving doubling algorithm (Chu, Fan, Lin 2005):
 with `A₀ = Φ̃ᵀ`, `G₀ = Cᵀ R_η⁻¹ C`, `H₀ = Q̃`,
@@ -46,6 +46,7 @@ __all__ = [
     "steady_filter",
     "steady_innovations",
     "steady_log_likelihood",
+    "stationary_covariance",
     "steady_smoother",
     "warmup_samples",
 ]
@@ -248,14 +249,40 @@ def steady_smoother(
     return SteadySmoothed(states, covariance, predicted, innovations)
 
 
-def warmup_samples(kf: SteadyFilter, n_times: int, tolerance: float = 1e-2) -> int:
+def stationary_covariance(system: RoadStateSpace, max_doublings: int = 60) -> np.ndarray:
+    """The state's unconditional covariance `Σ = Φ Σ Φᵀ + G Q Gᵀ` of a stationary
+    `system` (its road band's lower edge above zero), host-side numpy, by doubling until the
+    added term is below 1e-14 of the sum."""
+    a = np.asarray(system.transition)
+    g = np.asarray(system.noise_input)
+    x = g @ np.asarray(system.noise_covariance) @ g.T
+    for _ in range(max_doublings):
+        added = a @ x @ a.T
+        x = 0.5 * ((x + added) + (x + added).T)
+        a = a @ a
+        if np.max(np.abs(added)) <= 1e-14 * np.max(np.abs(x)):
+            return x
+    raise ValueError("the road-free model is not stationary: its state covariance diverges")
+
+
+def warmup_samples(
+    kf: SteadyFilter,
+    n_times: int,
+    tolerance: float = 1e-2,
+    start_covariance: Array | np.ndarray | None = None,
+) -> int:
     """How many samples the filter's start-up needs: the first `k` with
-    `‖S^{-1/2} C F^k P^{1/2}‖₂ ≤ tolerance` (the effect of a start that is one standard
-    deviation off, on the standardised innovations), at most `n_times`. Host-side numpy: the
-    norm is found at `k = 1, 2, 4, ...` by squaring `F`, then bisected between the last two
-    powers (the start-up decays with `F`, so a few matrix powers, not one step per sample)."""
+    `‖S^{-1/2} C F^k Σ₀^{1/2}‖₂ ≤ tolerance`, the effect on the standardised innovations of
+    a start one standard deviation off, `Σ₀` the start's covariance (`start_covariance`;
+    default the filter's own `P`, for a start drawn as the steady filter assumes), at most
+    `n_times`. A run that begins at an arbitrary state (the car at rest where the road-free
+    model expects it moving) is off by the order of the state's unconditional covariance
+    (`stationary_covariance`), which in the directions the data see well is far larger than
+    `P`. Host-side numpy: the norm is found at `k = 1, 2, 4, ...` by squaring `F`, then
+    bisected between the last two powers (the start-up decays with `F`, so a few matrix
+    powers, not one step per sample)."""
     f = np.asarray(kf.closed_loop)
-    p = np.asarray(kf.predicted)
+    p = np.asarray(kf.predicted if start_covariance is None else start_covariance)
     vals, vecs = np.linalg.eigh(0.5 * (p + p.T))
     root = vecs * np.sqrt(np.clip(vals, 0.0, None))
     influence = np.linalg.solve(np.asarray(kf.innovation_factor), np.asarray(kf.output))
