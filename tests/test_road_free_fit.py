@@ -96,6 +96,34 @@ def test_steady_likelihood_equals_dense_gaussian_density():
     assert standardised.shape == (n_t, n_y)
 
 
+def test_stationary_covariance_and_warmup_against_scipy_and_a_sample_by_sample_search():
+    system = _quarter_system()
+    phi, g, q = (np.asarray(x) for x in (system.transition, system.noise_input,
+                                          system.noise_covariance))  # fmt: skip
+    sigma = ss.stationary_covariance(system)
+    reference = scipy.linalg.solve_discrete_lyapunov(phi, g @ q @ g.T)
+    np.testing.assert_allclose(sigma, reference, rtol=1e-8, atol=1e-12 * np.abs(reference).max())
+    kf = ss.steady_filter(system, jnp.asarray(np.array([0.05, 1e-3, 0.5]) ** 2))
+    f, c = np.asarray(kf.closed_loop), np.asarray(kf.output)
+    lower = np.linalg.cholesky(
+        np.asarray(kf.innovation_factor) @ np.asarray(kf.innovation_factor).T
+    )
+    for start, tolerance in ((sigma, 0.05), (sigma, 0.25), (None, 0.01)):
+        cov = np.asarray(kf.predicted) if start is None else start
+        root = np.linalg.cholesky(cov + 1e-30 * np.eye(cov.shape[0]))
+        # The first k at which a start one standard deviation off moves no standardised
+        # innovation by more than the tolerance, one sample at a time.
+        power, expected = np.eye(f.shape[0]), None
+        for k in range(5000):
+            if np.linalg.norm(np.linalg.solve(lower, c @ power @ root), 2) <= tolerance:
+                expected = k
+                break
+            power = f @ power
+        assert expected is not None and expected > 0
+        assert ss.warmup_samples(kf, 5000, tolerance, start) == expected
+    assert ss.warmup_samples(kf, 3, 1e-6, sigma) == 3  # at most the run's length
+
+
 def _recursion_numpy(f, g, c, y):
     """`ν_k = y_k − C ŝ_k`, `ŝ_{k+1} = F ŝ_k + G y_k`, `ŝ_0 = 0`, one sample at a time."""
     s = np.zeros(f.shape[0])
