@@ -14,6 +14,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 import bgjax
 from bgjax._identify._data import RideRun
@@ -254,6 +255,77 @@ def test_several_runs_from_a_directory_and_a_list(tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()
     _expect_error(tmp_path, empty, ["empty", "no ride-data file"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    values=st.lists(
+        st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=3, max_size=3),
+        min_size=1, max_size=30,
+    ),
+    bom=st.booleans(), crlf=st.booleans(), preamble=st.booleans(), padded=st.booleans(),
+    quoted=st.booleans(), final_break=st.booleans(),
+)  # fmt: skip
+def test_csv_table_reads_every_written_number_exactly(
+    tmp_path_factory, values, bom, crlf, preamble, padded, quoted, final_break
+):
+    """Random numbers written as text the way loggers and spreadsheets do (byte-order mark,
+    CRLF, a comment preamble, padded or quoted cells, with or without a last line break) read
+    back bit-exactly, the same by the fast parse (quoted cells excepted, which it leaves to the
+    other) and the row-by-row reader, with the row numbers of the file's lines."""
+    from bgjax._identify._files import _read_csv, _read_csv_fast, _read_csv_rows
+
+    path = tmp_path_factory.mktemp("csv") / "log.csv"
+    cell = (lambda v: f'"{v!r}"') if quoted else (lambda v: f"  {v!r} ") if padded else repr
+    lines = (["# logger v2, 1 kHz", ""] if preamble else []) + ["time,a,b"]
+    lines += [",".join(cell(v) for v in row) for row in values]
+    eol = "\r\n" if crlf else "\n"
+    text = eol.join(lines) + (eol if final_break else "")
+    path.write_bytes(("\ufeff" if bom else "").encode() + text.encode())
+    expected = np.asarray(values, dtype=float)
+    fast = _read_csv_fast(path)
+    assert (fast is None) == quoted  # quoted cells go to the row-by-row reader
+    for table in [t for t in (fast, _read_csv_rows(path), _read_csv(path)) if t is not None]:
+        assert table.columns == ["time", "a", "b"]
+        np.testing.assert_array_equal(table.data, expected)
+        assert table.data.dtype == np.float64
+        first = 4 if preamble else 2
+        np.testing.assert_array_equal(table.rows, np.arange(first, first + len(values)))
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        "time,a\n0,1\n\n0.01,2\n",  # a blank line among the data
+        "time,a\n0,1\n# pause\n0.01,2\n",  # a comment among the data
+        "time,a\n0,nan\n0.01,2\n",  # a written nan
+        "time,a\n0,1\n0.01,\n",  # a missing cell
+        "time,a\n0,1\n0.01\n",  # a short row
+        "time,a\n0,1\n0.01,2,3\n",  # a long row
+        "time,a,b\n0,1,2\n0.01,2\n",  # a short row
+        "time,a\n0,1\n0.01,\"2\n\"\n",  # a quoted line break
+        '# a,"b\n"c\ntime,a\n0,1\n0.01,2\n',  # one in the preamble
+        "time,a\n0,1\n0.01,x\n",  # not a number
+    ],
+)  # fmt: skip
+def test_csv_fast_parse_defers_to_the_row_reader_where_it_cannot_vouch(tmp_path, body):
+    """Files the fast parse could misread (row numbers moved, NaN of a missing cell) go to the
+    row-by-row reader, which reads them or names the row and column that is wrong."""
+    from bgjax._identify._files import _read_csv, _read_csv_fast, _read_csv_rows
+
+    path = tmp_path / "log.csv"
+    path.write_text(body)
+    assert _read_csv_fast(path) is None
+    try:
+        reference = _read_csv_rows(path)
+    except RideDataError as error:
+        with pytest.raises(RideDataError) as caught:
+            _read_csv(path)
+        assert str(caught.value) == str(error) and "row 3" in str(error)
+    else:
+        table = _read_csv(path)
+        np.testing.assert_array_equal(table.data, reference.data)
+        np.testing.assert_array_equal(table.rows, reference.rows)
 
 
 # ---------------------------------------------------------------------------------------------

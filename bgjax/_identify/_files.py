@@ -456,6 +456,61 @@ def _parse_metadata(meta_path: Path, text: str) -> dict[str, Any]:
 
 
 def _read_csv(path: Path) -> _Table:
+    """A CSV file's table: parsed by pandas' C reader where the file is plain (the header,
+    then one row of numbers per line), by `_read_csv_rows` otherwise, which also gives every
+    error its row and column."""
+    table = _read_csv_fast(path)
+    return _read_csv_rows(path) if table is None else table
+
+
+def _read_csv_fast(path: Path) -> _Table | None:
+    """The fast parse, or `None` where it cannot vouch for the result: a header it cannot
+    read, or any cell that is not a plain number (quoted cells too). Blank lines among the
+    data (which the row-by-row reader skips) and missing cells read as `NaN`, not told apart
+    from a written `nan`: any `NaN` defers, so that each line after the header is one row and
+    the row numbers hold."""
+    import pandas as pd
+
+    try:
+        header, header_row = None, 0
+        with path.open(encoding="utf-8-sig", newline="") as file:
+            reader = csv.reader(file)  # as the row-by-row reader finds it
+            for lines, cells in enumerate(reader, start=1):
+                if reader.line_num != lines:  # a quoted line break: pandas counts rows
+                    return None
+                if not cells or (len(cells) == 1 and not cells[0].strip()):
+                    continue
+                if cells[0].lstrip().startswith("#"):
+                    continue
+                header, header_row = [cell.strip() for cell in cells], reader.line_num
+                break
+        if header is None:
+            return None
+        _check_header(path, header, header_row)
+        # No `names`: pandas then takes the column count from the first row and refuses a
+        # longer row (with names, surplus cells would silently become an index). No quoting:
+        # a quoted cell (which could hide a line break) fails the parse and defers.
+        frame = pd.read_csv(
+            path, header=None, skiprows=header_row, skipinitialspace=True,
+            skip_blank_lines=False, dtype=np.float64, engine="c", encoding="utf-8-sig",
+            quoting=csv.QUOTE_NONE,
+        )  # fmt: skip
+        data = np.ascontiguousarray(frame.to_numpy(dtype=np.float64))
+        del frame
+        if data.shape[1] != len(header):
+            return None
+    except RideDataError:
+        raise
+    except Exception:  # malformed for the fast parse: the row-by-row reader says where
+        return None
+    # Every line after the header is a row: a blank one reads as NaN, so any NaN defers.
+    if np.isnan(data).any():
+        return None
+    rows = np.arange(header_row + 1, header_row + 1 + data.shape[0])
+    return _Table(path, header, data, rows, "row", header_row)
+
+
+def _read_csv_rows(path: Path) -> _Table:
     try:
         text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark
     except UnicodeDecodeError as error:
