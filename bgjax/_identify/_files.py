@@ -267,7 +267,8 @@ class _Table:
 
     path: Path
     columns: list[str]
-    data: np.ndarray  # (n_samples, n_columns), float64, in the file's units
+    data: np.ndarray  # (n_samples, n_columns), float64, in the file's units; owned: loading
+    # converts it to SI in place
     rows: np.ndarray  # the row number reported in errors, per sample
     row_label: str  # "row" (CSV line numbers) or "sample" (array index)
     header_row: int | None  # where the column names are, for header errors
@@ -495,7 +496,9 @@ def _read_csv_fast(path: Path) -> _Table | None:
             skip_blank_lines=False, dtype=np.float64, engine="c", encoding="utf-8-sig",
             quoting=csv.QUOTE_NONE,
         )  # fmt: skip
-        data = np.ascontiguousarray(frame.to_numpy(dtype=np.float64))
+        # The frame's own block (column-major), no copy: this is the largest array loading
+        # holds, and the checks after it read it column by column.
+        data = frame.to_numpy(dtype=np.float64, copy=False)
         del frame
         if data.shape[1] != len(header):
             return None
@@ -733,9 +736,8 @@ def _build_run(
     _check_sensors(meta, meta_path, table.columns)
 
     data = table.data
-    bad = ~np.isfinite(data)
-    if bad.any():
-        sample, column = np.argwhere(bad)[0]
+    if not np.isfinite(data).all():
+        sample, column = np.argwhere(~np.isfinite(data))[0]
         raise RideDataError(
             path,
             f"{float(data[sample, column])} is not a finite number (NaN or inf).",
@@ -750,10 +752,11 @@ def _build_run(
             f"too few samples: {n}, at least {min_samples} needed (`min_samples`; a fit needs "
             "the run to span the model's slowest mode).",
         )
-    # SI units; a factor of 1 leaves the file's numbers bit for bit
-    data = np.stack(
-        [data[:, j] * f if f != 1.0 else data[:, j] for j, f in enumerate(factors)], axis=1
-    )
+    # SI units; a factor of 1 leaves the file's numbers bit for bit. In place: the table is
+    # this load's own array, and a long log's largest (a copy would double the peak memory).
+    for j, f in enumerate(factors):
+        if f != 1.0:
+            data[:, j] *= f
     ts = data[:, 0]
     steps = np.diff(ts)
     if np.any(steps <= 0):
@@ -798,7 +801,10 @@ def _build_run(
     jump_ts = _jump_times(meta, meta_path, factors[0])
     columns = table.columns
     channel_index = [j for j, c in enumerate(columns) if c in layout.channels]
-    measured = jnp.asarray(data[:, channel_index])
+    if channel_index and channel_index == list(range(channel_index[0], channel_index[-1] + 1)):
+        measured = jnp.asarray(data[:, channel_index[0] : channel_index[-1] + 1])  # a view
+    else:
+        measured = jnp.asarray(data[:, channel_index])
     channels = tuple(columns[j] for j in channel_index)
     units = tuple(_si_unit(quantities[columns[j]]) for j in channel_index)
     if road_input == "none":
@@ -1112,7 +1118,8 @@ def save_ride_data(
     if description is not None:
         meta["description"] = description
     # validate exactly as the loader will, before anything touches the disk
-    table = _Table(path, columns, data, np.arange(ts.shape[0]), "sample", None)
+    # (on a copy: loading converts the table's units in place)
+    table = _Table(path, columns, data.copy(), np.arange(ts.shape[0]), "sample", None)
     _build_run(table, meta, path, None, 2, DEFAULT_TIME_TOLERANCE)
     try:
         meta_text = json.dumps(meta, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
