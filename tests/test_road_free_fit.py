@@ -4,6 +4,7 @@ with numpy/scipy (never `bgjax.simulate`)."""
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -270,14 +271,19 @@ def test_scoring_terms_and_observed_information_against_finite_differences():
     f, g, info = (np.asarray(x) for x in rff._scoring_terms(theta, problem))
     skip = int(problem.skips[0])
 
+    nll_compiled = eqx.filter_jit(lambda p, th: p.negative_log_likelihood(th))
+
     def nll(th):
-        return float(problem.negative_log_likelihood(jnp.asarray(th)))
+        return float(nll_compiled(problem, jnp.asarray(th)))
+
+    @eqx.filter_jit
+    def innovations_compiled(p, th):
+        ((_, kf),) = p.filters(th)
+        return ss.steady_innovations(kf, p.measured[0]), kf.innovation_factor
 
     def innovations(th):
-        ((_, kf),) = problem.filters(jnp.asarray(th))
-        nu = np.asarray(ss.steady_innovations(kf, problem.measured[0]))[skip:]
-        factor = np.asarray(kf.innovation_factor)
-        return nu, factor @ factor.T
+        nu, factor = (np.asarray(x) for x in innovations_compiled(problem, jnp.asarray(th)))
+        return nu[skip:], factor @ factor.T
 
     n, h = problem.n_theta, 1e-5
     assert np.isclose(f, nll(theta), rtol=1e-12)
@@ -296,9 +302,13 @@ def test_scoring_terms_and_observed_information_against_finite_differences():
                         for j in range(n)] for i in range(n)])  # fmt: skip
     np.testing.assert_allclose(info, harvey, rtol=1e-5, atol=1e-6 * np.abs(harvey).max())
     hessian = np.asarray(rff._observed_information(theta, problem))
-    grad = jax.jit(jax.grad(problem.negative_log_likelihood))
+    grad_compiled = eqx.filter_jit(lambda p, th: jax.grad(p.negative_log_likelihood)(th))
+
+    def grad(th):
+        return np.asarray(grad_compiled(problem, th))
+
     steps = h * np.eye(n)
-    columns = [(np.asarray(grad(theta + e)) - np.asarray(grad(theta - e))) / (2 * h) for e in steps]
+    columns = [(grad(theta + e) - grad(theta - e)) / (2 * h) for e in steps]
     np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5,
                                atol=1e-6 * np.abs(hessian).max())  # fmt: skip
 
