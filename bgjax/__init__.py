@@ -120,6 +120,7 @@ from ._models import (
     static_tyre_loads as static_tyre_loads,
     vehicle_to_json as vehicle_to_json,
 )
+from ._results import RESULTS as RESULTS
 from ._roads import (
     ISO8608_ROUGHNESS as ISO8608_ROUGHNESS,
     AbstractTrackCoherence as AbstractTrackCoherence,

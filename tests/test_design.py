@@ -108,6 +108,7 @@ def test_active_limit_matches_grid_search(constrained, car, roads):
     # (at most once: an earlier test of the same structure may have compiled it already)
     assert result.n_traces <= 1 and result.n_steps == 150 and len(calls) == 150
     assert [i for i, _ in calls] == list(range(150))
+    assert result.result is bgjax.RESULTS.successful
     assert result.history["objective"].shape == (150,)
     # The limit is satisfied and active at the end.
     c = result.constraints["working_space_rms"]
@@ -334,6 +335,7 @@ def test_report_files(constrained, tmp_path):
     record = json.loads((out / "design.json").read_text())
     assert record["design"]["parameters"][0]["parameter"] == "b_s"
     assert record["design"]["satisfied"] is True
+    assert record["design"]["result"] == "successful"
     assert "working_space_rms" in (out / "table.txt").read_text()
     assert (out / "history.png").stat().st_size > 0
     before = (out / "design.json").read_bytes()

@@ -1,6 +1,9 @@
 """Identification: parameters recovered from synthetic noisy ride data generated here, honest
 intervals, identifiability warnings and clear errors."""
 
+import dataclasses
+import json
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -38,6 +41,9 @@ def test_quarter_car_stiffness_and_damping_are_recovered(tmp_path):
     res = fit(start, run, free=["k_s", "b_s"])
     truth = np.array([QC["k_s"], QC["b_s"]])
     assert res.converged, res.reason
+    assert res.result is bgjax.RESULTS.successful
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.estimate = truth  # results are immutable
     np.testing.assert_allclose(res.estimate, truth, rtol=0.01)
     assert np.all(np.abs(res.estimate - truth) < 3 * res.std)
     assert res.history[-1] < res.history[0] and len(res.history) == res.n_steps + 1
@@ -49,6 +55,7 @@ def test_quarter_car_stiffness_and_damping_are_recovered(tmp_path):
     out = tmp_path / "report"
     bgjax.write_fit_report(out, res, [run], res.simulate([run]), units=bgjax.PARAMETER_UNITS)
     assert bgjax.load_vehicle(out / "vehicle.json").k_s == res.model.k_s
+    assert json.loads((out / "result.json").read_text())["result"] == "successful"
     with pytest.raises(FileExistsError, match="force=True"):
         bgjax.write_fit_report(out, res, [run], res.simulate([run]), units={})
     (tmp_path / ".report.old").mkdir()
@@ -198,6 +205,7 @@ def test_an_optax_minimiser_descends():
     adam = optx.OptaxMinimiser(optax.adam(0.05), rtol=1e-9, atol=1e-12)
     slow = fit(start, run, free=["k_s", "b_s"], solver=adam, max_steps=60)
     assert slow.history[-1] < 0.2 * slow.history[0]
+    assert not slow.converged and slow.result is bgjax.RESULTS.max_steps_reached
 
 
 def test_band_limited_fit():
@@ -347,3 +355,14 @@ def test_a_run_too_short_to_separate_its_transient_is_flagged():
         fit(car, short, free=["k_s", "b_s"], max_steps=20)
     known = fit(car, short, free=["k_s", "b_s"], max_steps=20, initial_state=x0)
     assert np.all(np.isfinite(known.std))
+
+
+def test_optimistix_verdicts_map_to_result_codes():
+    from bgjax._results import from_optimistix
+
+    expected = {"successful": "successful", "nonlinear_max_steps_reached": "max_steps_reached",
+                "nonfinite": "nonfinite", "nonlinear_divergence": "stalled",
+                "singular": "solver_failed"}  # fmt: skip
+    for name, code in expected.items():
+        assert from_optimistix(getattr(optx.RESULTS, name)) is bgjax.RESULTS(code)
+    assert str(bgjax.RESULTS.max_steps_reached) == "max_steps_reached"

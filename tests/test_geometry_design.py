@@ -84,6 +84,7 @@ def designed(corner):
 def test_the_design_reaches_its_targets_by_an_independent_construction(designed, corner):
     r = designed
     assert r.converged and r.met, r.format_table()
+    assert r.result is bgjax.RESULTS.successful and r.record()["result"] == "successful"
     assert r.labels == ("J_y", "J_z", "E_y", "E_z")
     camber_gain, roll_centre = np_design_point_curves(r.suspension)
     np.testing.assert_allclose(camber_gain, CAMBER_GAIN, rtol=1e-4)

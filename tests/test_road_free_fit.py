@@ -441,6 +441,7 @@ def test_road_free_full_car_recovers_every_corner_and_the_road(full_car_report):
     estimate = np.array([p["estimate"] for p in params])
     std = np.array([p["std"] for p in params])
     assert record["converged"] and record["road"] == "estimated"
+    assert record["result"] == "successful"
     np.testing.assert_array_less(np.abs(estimate / truth - 1), 0.03)
     np.testing.assert_array_less(np.abs(estimate - truth) / std, 4.0)
     (road_record,) = record["road_estimates"]

@@ -266,6 +266,7 @@ def design(
         history={k: v[:, 0] for k, v in out["history"].items()},
         n_steps=out["n_steps"],
         reason=out["reason"],
+        result=out["result"],
         method=method,
         speeds=np.asarray(problem.speeds),
         road_labels=problem.road_labels,

@@ -44,6 +44,7 @@ from .._io import replacing_folder, write_atomically
 from .._junction import DoubleWishboneSuspension, SwingAxleSuspension
 from .._kinematics import DOUBLE_WISHBONE_LOOPS, DoubleWishboneState, kinematic_curves
 from .._kinematics._curves import VARIABLES, _to_dataset
+from .._results import RESULTS, from_optimistix
 from .._types import Array, ArrayLike, Float
 from ._assembly import AssemblyGuard, _column, _swing_axle_margins
 
@@ -128,7 +129,8 @@ class GeometryDesignResult:
     - `lowest_margin`: the least assembly margin over every travel point (positive);
       `margins`: the least of each margin over the travel.
     - `loss`, `start_loss`: `½‖r‖²` of the residuals (targets and barrier).
-    - `converged`, `reason`, `n_steps`: the least-squares solve's verdict.
+    - `converged`, `reason`, `n_steps`: the least-squares solve's verdict; `result` its
+      [`bgjax.RESULTS`][] code.
     - `travel`, `wheel_radius`, `spring_rate`: as passed.
     """
 
@@ -146,6 +148,7 @@ class GeometryDesignResult:
     start_loss: float
     converged: bool
     reason: str
+    result: RESULTS
     n_steps: int
     travel: np.ndarray
     wheel_radius: float
@@ -196,6 +199,7 @@ class GeometryDesignResult:
             {
                 "mechanism": type(self.suspension.geometry).__name__,
                 "converged": self.converged,
+                "result": str(self.result),
                 "reason": self.reason,
                 "n_steps": self.n_steps,
                 "met": self.met,
@@ -723,6 +727,7 @@ def design_geometry(
         start_loss=float(start_loss),
         converged=bool(result == optx.RESULTS.successful),
         reason=optx.RESULTS[result] or "converged",
+        result=from_optimistix(result),
         n_steps=int(n_steps),
         travel=travel,
         wheel_radius=float(wheel_radius),

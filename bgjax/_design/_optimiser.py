@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._results import RESULTS
 from .._types import Array, Float
 from ._assembly import AssemblyGuard, _all_positive, _barrier, _lowest
 from ._problem import DesignProblem
@@ -237,7 +238,7 @@ def _optimise(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=steps, desc="design", unit="step", leave=False)
-    reason = f"ran all {steps} steps"
+    reason, code = f"ran all {steps} steps", RESULTS.successful
     for i in range(steps):
         carry, record = run_step(carry, w, scales)
         record = jax.device_get(record)
@@ -256,6 +257,7 @@ def _optimise(
                 f"stopped at step {i}: the objective or its gradient is not finite (a "
                 "simulation failed)"
             )
+            code = RESULTS.nonfinite
             break
     if bar is not None:
         bar.close()
@@ -274,6 +276,7 @@ def _optimise(
         comfort_ref=comfort_ref,
         road_ref=road_ref,
         reason=reason,
+        result=code,
         n_steps=len(records),
         n_traces=_STEP_TRACES[0] - traces_before,
     )

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._models import PARAMETER_UNITS
+from .._results import RESULTS
 
 __all__ = ["DesignResult", "ParetoResult"]
 
@@ -14,7 +15,7 @@ def _unit_of(label: str) -> str:
     return PARAMETER_UNITS.get(label.split("[")[0].split(".")[-1], "")
 
 
-@dataclass
+@dataclass(frozen=True)
 class DesignResult:
     """The outcome of [`design`][].
 
@@ -38,8 +39,10 @@ class DesignResult:
       `max_violation` (largest `g`, clipped at 0), `lowest_margin`, `step_scale` (1 full
       step, < 1 shortened by backtracking, 0 rejected), `penalty` (μ); all at the iterate
       before each step.
-    - `n_steps`, `reason`; `n_traces`: how often this call compiled the step function (1
-      for a new problem structure, 0 where an earlier call's compilation was reused).
+    - `n_steps`, `reason`; `result`, its [`bgjax.RESULTS`][] code (`successful` when it ran
+      its steps, `nonfinite` when a simulation failed); `n_traces`: how often this call
+      compiled the step function (1 for a new problem structure, 0 where an earlier call's
+      compilation was reused).
     """
 
     vehicle: object
@@ -61,6 +64,7 @@ class DesignResult:
     history: dict[str, np.ndarray]
     n_steps: int
     reason: str
+    result: RESULTS
     method: str
     speeds: np.ndarray
     road_labels: tuple[str, ...]
@@ -161,6 +165,7 @@ class DesignResult:
             "method": self.method,
             "weights": list(self.weights),
             "n_steps": self.n_steps,
+            "result": str(self.result),
             "reason": self.reason,
             "satisfied": self.satisfied,
             "parameters": [
@@ -189,7 +194,7 @@ class DesignResult:
         }
 
 
-@dataclass
+@dataclass(frozen=True)
 class ParetoResult:
     """The comfort / road-holding trade-off of [`pareto_front`][], one design per weight.
 

@@ -37,6 +37,7 @@ import numpy as np
 import optimistix as optx
 
 from .._models import NonlinearHalfCar
+from .._results import RESULTS, from_optimistix
 from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
 from ._parameters import ParameterSpace
@@ -65,7 +66,7 @@ class IdentifiabilityWarning(UserWarning):
     """The data cannot separate some parameters; the result names the combination they fix."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class FitResult:
     """The outcome of [`bgjax.fit`][].
 
@@ -77,7 +78,8 @@ class FitResult:
       white-residual standard errors beside the robust ones.
     - `residuals`: the normalised residual vector at the optimum (initial states projected
       out); `loss` = ½‖r‖².
-    - `history`: the loss after each iteration; `n_steps`; `converged` and `reason`.
+    - `history`: the loss after each iteration; `n_steps`; `converged`; `result`, a
+      [`bgjax.RESULTS`][] code for programs, and `reason`, the sentence for people.
     - `unidentifiable`: the parameter combinations the data cannot separate, as strings such
       as `"r1^1 · r4^-1"` (a product of powers that stays constant along the weak direction).
     - `initial_states`: per run, the state `x = [q, q̇]` (`state_names`) the fitted model
@@ -113,6 +115,7 @@ class FitResult:
     n_steps: int
     converged: bool
     reason: str
+    result: RESULTS
     unidentifiable: list[str] = field(default_factory=list)
     starts_tried: int = 1
     classical_std: np.ndarray | None = None
@@ -420,7 +423,7 @@ def fit(
         losses = np.where(np.isfinite(losses), losses, np.inf)
         best = theta_starts[int(np.argmin(losses))]
 
-    theta, history, n_steps, converged, reason, final = _iterate(
+    theta, history, n_steps, converged, reason, code, final = _iterate(
         solver,
         problem,
         best,
@@ -527,6 +530,7 @@ def fit(
         n_steps=n_steps,
         converged=converged,
         reason=reason,
+        result=code,
         unidentifiable=unidentifiable,
         starts_tried=int(theta_starts.shape[0]),
         classical_std=cov.classical_std,
@@ -816,8 +820,8 @@ def _finish(solver, problem: FitProblem, theta, state, result):
 def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     """Step the solver by hand, recording the loss after each iteration (a Python loop over
     iterations, each one compiled once). A start whose simulation fails raises
-    `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, evaluation)`,
-    the last the residuals and Jacobian at the optimum."""
+    `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, code,
+    evaluation)`, `code` a `RESULTS`, the last the residuals and Jacobian at the optimum."""
     theta = theta0
     # Residuals and Jacobian at the start (the same compiled function gives the covariance's
     # Jacobian at the optimum).
@@ -827,6 +831,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     state = _init(solver, problem, theta)
     history = [0.5 * float(np.sum(np.asarray(first.residuals) ** 2))]
     reason, converged, n = "maximum number of steps reached", False, 0
+    code = RESULTS.max_steps_reached
     result = optx.RESULTS.successful
     for n in range(1, max_steps + 1):
         theta, state, done, result, ok, loss = _step(solver, problem, theta, state)
@@ -835,15 +840,18 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
             progress(n, float(loss))
         if not np.isfinite(float(loss)):
             reason = "the loss became non-finite (a simulation failed at these parameters)"
+            code = RESULTS.nonfinite
             break
         if bool(done):
             converged = bool(ok)
             reason = (
                 "converged (relative and absolute tolerances met)" if converged else str(result)
             )
+            code = RESULTS.successful if converged else from_optimistix(result)
             break
     theta = _finish(solver, problem, theta, state, result)
-    return theta, history, n, bool(converged), reason, evaluate_concrete(problem, theta, True)
+    final = evaluate_concrete(problem, theta, True)
+    return theta, history, n, bool(converged), reason, code, final
 
 
 def _combination(v: np.ndarray, labels: Sequence[str]) -> str:

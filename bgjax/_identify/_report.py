@@ -149,6 +149,7 @@ def _record(result, units, truth, extra):
         "correlation": np.where(np.isfinite(result.correlation), result.correlation, None).tolist(),
         "unidentifiable": result.unidentifiable,
         "converged": result.converged,
+        "result": str(result.result),
         "reason": result.reason,
         "n_steps": result.n_steps,
         "loss": result.loss,

@@ -45,6 +45,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from .._models import FullCar, HalfCar, NonlinearHalfCar, QuarterCar
+from .._results import RESULTS
 from .._roads import WheelInputs, iri
 from .._roads._iso8608 import (
     ISO8608_MIN_SPATIAL_FREQUENCY,
@@ -297,7 +298,8 @@ def _fisher_scoring(problem: RoadFreeProblem, theta0, *, max_steps, tolerance, p
     stiffnesses, dampings and noise variances). Stops when the step is below `tolerance`
     standard errors: the next scoring step `δ = −I⁻¹ g` from the accepted point (with
     `I⁻¹` the covariance of the estimate, `δᵀ I δ = gᵀ I⁻¹ g`). Returns `(θ, history, n,
-    converged, reason)`, the history the mean negative log-likelihood per measured value."""
+    converged, reason, code)`, the history the mean negative log-likelihood per measured
+    value, `code` a `RESULTS`."""
     n_values = float(problem.n_values)
     theta = jnp.asarray(theta0)
     f, g, info = (np.asarray(x) for x in _scoring_terms(theta, problem))
@@ -306,6 +308,7 @@ def _fisher_scoring(problem: RoadFreeProblem, theta0, *, max_steps, tolerance, p
     history = [float(f) / n_values]
     damping, growth = 1e-3, 2.0
     reason, converged, n = "maximum number of steps reached", False, 0
+    code = RESULTS.max_steps_reached
     for n in range(1, max_steps + 1):
         scale = np.maximum(np.diag(info), 1e-12 * np.max(np.diag(info)))
         step = -np.linalg.solve(info + damping * np.diag(scale), g)
@@ -323,6 +326,7 @@ def _fisher_scoring(problem: RoadFreeProblem, theta0, *, max_steps, tolerance, p
                 progress(n, history[-1])
             if float(g @ np.linalg.lstsq(info, g, rcond=None)[0]) <= tolerance**2:
                 reason, converged = "converged (the step is below the estimate's precision)", True
+                code = RESULTS.successful
                 break
         else:
             damping *= growth
@@ -331,9 +335,9 @@ def _fisher_scoring(problem: RoadFreeProblem, theta0, *, max_steps, tolerance, p
             if progress is not None:
                 progress(n, history[-1])
             if damping > 1e16:
-                reason = "failed: no step improves the likelihood"
+                reason, code = "failed: no step improves the likelihood", RESULTS.stalled
                 break
-    return theta, history, n, converged, reason
+    return theta, history, n, converged, reason, code
 
 
 @eqx.filter_jit
@@ -490,7 +494,7 @@ def fit_without_road(
     space, dts, speeds = problem.space, problem.dts, problem.speeds
     skips = [int(k) for k in np.asarray(problem.skips)]
     theta0 = jnp.zeros(problem.n_theta)
-    theta, history, n, converged, reason = _fisher_scoring(
+    theta, history, n, converged, reason, code = _fisher_scoring(
         problem, theta0, max_steps=max_steps, tolerance=tolerance, progress=progress)  # fmt: skip
 
     hessian = np.asarray(_observed_information(theta, problem))
@@ -596,6 +600,7 @@ def fit_without_road(
         n_steps=n,
         converged=converged,
         reason=reason,
+        result=code,
         covariance_method="observed information",
         classical_std=std,
         initial_states=tuple(x0s),
