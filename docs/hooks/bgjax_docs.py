@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import enum
 import functools
 import hashlib
 import html
@@ -219,6 +220,8 @@ def _callables() -> dict[str, list[str]]:
         obj = getattr(bgjax, name)
         if not (inspect.isfunction(obj) or inspect.isclass(obj)):
             continue  # a constant, or a type alias such as `WheelLayout`
+        if inspect.isclass(obj) and issubclass(obj, enum.Enum):
+            continue  # an enumeration's interface is its members, not a call signature
         try:
             signature = inspect.signature(obj)
         except (TypeError, ValueError):
