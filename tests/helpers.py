@@ -1,7 +1,13 @@
-"""Assertions shared by the test files, written so that rounding cannot change their outcome."""
+"""What the test files share: parameter sets, and assertions written so that rounding cannot
+change their outcome."""
 
 import numpy as np
 import scipy.optimize
+
+# A quarter car for the simulation, sweep and identification tests [kg, N/m, N·s/m].
+QUARTER_CAR = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
+# Another, for the model and modal tests (a passenger car's corner, as in the literature).
+QUARTER_CAR_CORNER = dict(m_s=317.5, m_u=45.4, k_s=22e3, b_s=1.4e3, k_t=192e3, b_t=60.0)
 
 
 def assert_spectra_match(actual, desired, *, rtol):

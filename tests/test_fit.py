@@ -11,11 +11,10 @@ import numpy as np
 import optax
 import optimistix as optx
 import pytest
+from helpers import QUARTER_CAR as QC
 
 import bgjax
 from bgjax._identify import IdentifiabilityWarning, RideRun, fit
-
-QC = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
 
 
 def synthetic_run(vehicle, inputs, channels, noise=0.05, seed=0):

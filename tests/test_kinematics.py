@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
+from hypothesis import given, settings, strategies as st
 
 import bgjax
 
@@ -285,6 +286,29 @@ def test_swing_axle_matrix_is_the_jacobian_of_its_position_kinematics():
             lambda y: np_swing_axle_outputs(gi["r1"], gi["r2"], gi["r4"], y), x[i]
         )
         np.testing.assert_allclose(a[i], ref, rtol=1e-6, atol=1e-7)
+
+
+_SA_COMPILED = jax.jit(_sa_matrix_and_jacobian)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    r4=st.floats(0.3, 0.5), ratio=st.floats(0.4, 0.9), r2=st.floats(0.1, 0.3),
+    e_y=st.floats(-0.05, 0.05), e_z=st.floats(-0.05, 0.05), b5=st.floats(-0.6, 0.6),
+    l_y=st.floats(-0.1, 0.1), l_z=st.floats(0.25, 0.5),
+)  # fmt: skip
+def test_swing_axle_matrix_is_the_jacobian_at_any_assemblable_pose(
+    r4, ratio, r2, e_y, e_z, b5, l_y, l_z
+):
+    """Poses drawn by hypothesis, assemblable by construction (the arm at angle `b5`, the
+    damper's top above its mount): `A_m` against central differences of the numpy position
+    kinematics."""
+    g = dict(r1=ratio * r4, r2=r2, r4=r4)
+    mount = np.array([e_y, e_z]) + g["r1"] * unit(b5)
+    x = np.array([mount[0] + l_y, mount[1] + l_z, e_y, e_z, e_z + r4 * np.sin(b5)])
+    a, _ = _SA_COMPILED({k: jnp.asarray(v) for k, v in g.items()}, jnp.asarray(x))
+    ref = central_jacobian(lambda y: np_swing_axle_outputs(g["r1"], r2, r4, y), x)
+    np.testing.assert_allclose(np.asarray(a), ref, rtol=1e-6, atol=1e-7)
 
 
 # ------------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from helpers import assert_spectra_match
+from helpers import QUARTER_CAR_CORNER as QC, assert_spectra_match
 
 import bgjax
 from bgjax._models import (
@@ -21,7 +21,6 @@ from bgjax._models import (
     QuarterCar,
 )
 
-QC = dict(m_s=317.5, m_u=45.4, k_s=22e3, b_s=1.4e3, k_t=192e3, b_t=60.0)
 FC = dict(
     m_s=1450.0,
     I_xx=520.0,

@@ -16,6 +16,7 @@ import numpy as np
 import optax
 import pytest
 import scipy.linalg
+from helpers import QUARTER_CAR as QC
 
 import bgjax
 from bgjax._identify._road_free import (
@@ -28,7 +29,6 @@ from bgjax._identify._road_free import (
 )
 from bgjax._roads import RoadProfile, wheel_inputs
 
-QC = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
 HC = dict(
     m=620.0, J=260.0, m_1=42.0, m_2=38.0, k_1=31000.0, k_2=29000.0, b_1=2100.0, b_2=1900.0,
     k_p1=210000.0, k_p2=190000.0, b_p1=100.0, b_p2=100.0, alpha=1.25, l=0.42, l_m=0.31,

@@ -10,12 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
+from helpers import QUARTER_CAR as QC
 
 import bgjax
 from bgjax._roads import RoadProfile, cosine_bump, wheel_inputs
 from bgjax._simulate import simulate
-
-QC = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
 
 
 def qc_matrices(p):

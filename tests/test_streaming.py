@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+from helpers import QUARTER_CAR as QC
 
 import bgjax
 from bgjax._metrics._weighting import iso2631_weighting
@@ -132,9 +133,6 @@ def test_streaming_full_car_equals_the_trajectory_route():
     assert "working_space_peak_RL" in stream.metrics and stream.success.all()
     for name, values in old.metrics.items():
         np.testing.assert_allclose(stream.metrics[name], values, rtol=1e-9, err_msg=name)
-
-
-QC = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
 
 
 def build_quarter(p):

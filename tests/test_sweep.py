@@ -10,10 +10,9 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from helpers import QUARTER_CAR as QC
 
 import bgjax
-
-QC = dict(m_s=320.0, m_u=40.0, k_s=20000.0, b_s=1500.0, k_t=180000.0, b_t=50.0)
 
 
 def build(p):
