@@ -35,15 +35,9 @@ from experiments._common import (
     run_cli,
     write_outputs,
 )
+from experiments.identification_without_road import CHANNELS, UNITS  # a test car's log
 
 NAME = "ride_data_reading"
-CORNERS = ("FL", "FR", "RL", "RR")
-CHANNELS = (
-    ("heave_acceleration", "roll_acceleration", "pitch_acceleration")
-    + tuple(f"suspension_deflection_{c}" for c in CORNERS)
-    + tuple(f"unsprung_acceleration_{c}" for c in CORNERS)
-)
-UNITS = ("m/s^2", "rad/s^2", "rad/s^2") + ("m",) * 4 + ("m/s^2",) * 4
 _PEAK = """
 import sys
 import bgjax
