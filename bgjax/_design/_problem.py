@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._identify._parameters import ParameterSpace
 from .._metrics import ISO8608Road
 from .._models import FullCar, HalfCar, QuarterCar
+from .._parameters import ParameterSpace
 from .._roads import RoadProfile, wheel_inputs
 from .._simulate import ride_metrics, simulate, stack_profiles
 from .._types import Array, Float

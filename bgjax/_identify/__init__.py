@@ -1,5 +1,10 @@
 """Identification layer: ride data files, fitting and uncertainty."""
 
+from .._parameters import (
+    ParameterSpace as ParameterSpace,
+    parameter_paths as parameter_paths,
+    with_parameters as with_parameters,
+)
 from ._data import RideRun as RideRun
 from ._files import (
     RIDE_DATA_UNITS as RIDE_DATA_UNITS,
@@ -13,11 +18,6 @@ from ._fit import (
     FitResult as FitResult,
     IdentifiabilityWarning as IdentifiabilityWarning,
     fit as fit,
-)
-from ._parameters import (
-    ParameterSpace as ParameterSpace,
-    parameter_paths as parameter_paths,
-    with_parameters as with_parameters,
 )
 
 # The fit report's table as text, under its public name (its own module calls it

@@ -37,10 +37,10 @@ import numpy as np
 import optimistix as optx
 
 from .._models import NonlinearHalfCar
+from .._parameters import ParameterSpace
 from .._results import RESULTS, from_optimistix
 from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
-from ._parameters import ParameterSpace
 from ._residuals import (
     FitProblem,
     check_simulate_options,
@@ -674,7 +674,7 @@ def _with_values(model, space, values: Mapping[str, object]):
     unknown = [k for k in values if k not in [p.path for p in space.parameters]]
     if unknown:
         raise ValueError(f"start values for {unknown}, which are not free parameters")
-    from ._parameters import resolve_path
+    from .._parameters import resolve_path
 
     for path, v in values.items():
         getter = resolve_path(path)

@@ -26,9 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._models import NonlinearHalfCar
+from .._parameters import ParameterSpace
 from .._simulate import linear_model_of, simulate
 from .._simulate._nonlinear import simulate_nonlinear
-from ._parameters import ParameterSpace
 
 __all__ = [
     "FitProblem",

@@ -45,6 +45,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from .._models import FullCar, HalfCar, NonlinearHalfCar, QuarterCar
+from .._parameters import ParameterSpace
 from .._results import RESULTS
 from .._roads import WheelInputs, iri
 from .._roads._iso8608 import (
@@ -52,7 +53,6 @@ from .._roads._iso8608 import (
     ISO8608_ROUGHNESS,
 )
 from ._data import RideRun
-from ._parameters import ParameterSpace
 from ._road_free import channel_model, road_state_space
 from ._steady_state import (
     stationary_covariance,

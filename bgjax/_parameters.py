@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._models._files import _rebuilt, runtime_message
-from .._types import ArrayLike
+from ._models._files import _rebuilt, runtime_message
+from ._types import ArrayLike
 
 __all__ = ["FreeParameter", "ParameterSpace", "parameter_paths", "resolve_path", "with_parameters"]
 
