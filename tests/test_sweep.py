@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import unittest.mock
 from pathlib import Path
 
 import jax
@@ -58,6 +59,15 @@ def test_table_and_named_axes(result, tmp_path):
     with pytest.raises(FileExistsError):
         result.to_csv(path)
     result.to_csv(path, overwrite=True)
+    assert path.read_text().splitlines() == lines
+    path.write_text("an earlier table\n")
+    before = path.read_bytes()
+    # An interrupted write (the disk fails half-way) leaves the old file and no temporary.
+    with unittest.mock.patch("os.fsync", side_effect=OSError("disk full")):
+        with pytest.raises(OSError, match="disk full"):
+            result.to_csv(path, overwrite=True)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep.csv"]
 
 
 def test_failed_members_are_nan_and_flagged():

@@ -12,10 +12,11 @@ available JAX devices with `jax.sharding` when there are several.
 """
 
 import csv
+import io
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -23,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .._io import write_atomically
 from .._metrics import dynamic_tyre_load, suspension_working_space, weighted_rms
 from .._models import LinearRideModel, NonlinearHalfCar, static_tyre_loads
 from .._roads import RoadProfile, wheel_inputs
@@ -133,24 +135,18 @@ class SweepResult:
         return out
 
     def to_csv(self, path: str | os.PathLike, *, overwrite: bool = False) -> None:
-        """Write the tidy table as CSV, atomically; refuses to replace an existing file unless
-        `overwrite=True`."""
-        path = os.fspath(path)
-        if os.path.exists(path) and not overwrite:
+        """Write the tidy table as CSV, atomically (`bgjax._io.write_atomically`: a reader
+        never sees half a file, an interrupted write leaves the old one); refuses to replace
+        an existing file unless `overwrite=True`."""
+        path = Path(path)
+        if path.exists() and not overwrite:  # before the table is built
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         rows = self.rows()
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".csv.tmp")
-        try:
-            with os.fdopen(fd, "w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-                writer.writeheader()
-                writer.writerows(rows)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        text = io.StringIO(newline="")
+        writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        write_atomically(path, text.getvalue().encode("utf-8"), overwrite)
 
 
 def _batch_size(tree) -> int:
