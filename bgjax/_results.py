@@ -17,7 +17,7 @@ class RESULTS(enum.Enum):
     - `successful`: it converged (a fit: its tolerances met; a design: it ran its steps).
     - `max_steps_reached`: it stopped at `max_steps` before converging.
     - `nonfinite`: the loss or its gradient became NaN or infinite (a simulation failed at
-      the parameters tried); the result holds the last finite iterate.
+      the parameters tried).
     - `stalled`: no step improves the objective any more, before the tolerances are met.
     - `solver_failed`: another failure the solver reported; `reason` says which.
     """
