@@ -7,6 +7,7 @@ bounds are imposed by reparameterisation, never by clipping: a positive paramete
 `p = p_ref + θ·scale`.
 """
 
+import abc
 import dataclasses
 import re
 from collections.abc import Mapping, Sequence
@@ -17,9 +18,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._models._files import _rebuilt, runtime_message
-from ._types import ArrayLike
+from ._types import Array, ArrayLike, Float
 
-__all__ = ["FreeParameter", "ParameterSpace", "parameter_paths", "resolve_path", "with_parameters"]
+__all__ = [
+    "AbstractTransform",
+    "FreeParameter",
+    "LinearTransform",
+    "LogTransform",
+    "LogisticTransform",
+    "ParameterSpace",
+    "parameter_paths",
+    "resolve_path",
+    "with_parameters",
+]
 
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
 
@@ -139,20 +150,96 @@ def with_parameters(vehicle: eqx.Module, values: Mapping[str, ArrayLike]) -> eqx
         ) from None
 
 
+class AbstractTransform(eqx.Module):
+    """How a free parameter moves: its physical value `p` from an unconstrained `θ` and its
+    reference value `p_ref` (the start, which scales the move), and back."""
+
+    @abc.abstractmethod
+    def to_physical(self, theta, reference) -> Array:
+        """`θ -> p`."""
+
+    @abc.abstractmethod
+    def to_theta(self, value, reference) -> Array:
+        """`p -> θ`, the inverse of `to_physical` (non-finite outside the transform's range)."""
+
+    @property
+    @abc.abstractmethod
+    def requirement(self) -> str:
+        """What a start value must be, for error messages."""
+
+
+class LogTransform(AbstractTransform):
+    """A positive parameter: `p = p_ref·exp(θ)`."""
+
+    def to_physical(self, theta, reference):
+        return reference * jnp.exp(theta)
+
+    def to_theta(self, value, reference):
+        return jnp.log(value / reference)
+
+    @property
+    def requirement(self) -> str:
+        return "positive (it is fitted in log space)"
+
+
+class LogisticTransform(AbstractTransform):
+    """A parameter between bounds: `p = lower + (upper − lower)·sigmoid(θ)`."""
+
+    # Plain floats: the bounds are static (hashed by the compiled functions).
+    lower: float = eqx.field(static=True)
+    upper: float = eqx.field(static=True)
+
+    def to_physical(self, theta, reference):
+        return self.lower + (self.upper - self.lower) * jax.nn.sigmoid(theta)
+
+    def to_theta(self, value, reference):
+        share = (value - self.lower) / (self.upper - self.lower)
+        return jnp.log(share) - jnp.log1p(-share)
+
+    @property
+    def requirement(self) -> str:
+        return f"inside the bounds {(self.lower, self.upper)}"
+
+
+class LinearTransform(AbstractTransform):
+    """A parameter of either sign: `p = p_ref + θ·scale`, the scale `max(|p_ref|, 1)` unless
+    given (an array leaf: a new scale is new data to a compiled solve, not a new program)."""
+
+    scale: Float[Array, ""] | None = None
+
+    def _scale(self, reference):
+        return jnp.maximum(jnp.abs(reference), 1.0) if self.scale is None else self.scale
+
+    def to_physical(self, theta, reference):
+        return reference + theta * self._scale(reference)
+
+    def to_theta(self, value, reference):
+        return (value - reference) / self._scale(reference)
+
+    @property
+    def requirement(self) -> str:
+        return "finite"
+
+
 class FreeParameter(eqx.Module):
     """One free parameter (or array of them) and its transform.
 
     - `path`: where it lives in the vehicle.
-    - `transform`: `"log"` (positive), `"logistic"` (between `bounds`) or `"linear"`.
-    - `bounds`: `(lo, hi)` for `"logistic"`.
+    - `transform`: a `LogTransform` (positive), a `LogisticTransform` (between bounds) or a
+      `LinearTransform`.
     - `reference`: the starting value, which scales the transform (an array leaf: a new
       start value is new data to a compiled fit, not a new program).
     """
 
     path: str = eqx.field(static=True)
-    transform: str = eqx.field(static=True)
-    bounds: tuple[float, float] | None = eqx.field(static=True)
+    transform: AbstractTransform
     reference: np.ndarray
+
+    @property
+    def bounds(self) -> tuple[float, float] | None:
+        """`(lower, upper)` of a bounded parameter, else `None`."""
+        t = self.transform
+        return (t.lower, t.upper) if isinstance(t, LogisticTransform) else None
 
 
 class ParameterSpace(eqx.Module):
@@ -205,16 +292,13 @@ class ParameterSpace(eqx.Module):
                     raise ValueError(f"bounds of {path!r} must satisfy lo < hi, got {bounds}")
                 if np.any(value <= lo) or np.any(value >= hi):
                     raise ValueError(f"start value of {path!r} ({value}) is outside {bounds}")
-                transform = "logistic"
+                # Plain floats, not the user's list or array: the bounds are static.
+                transform = LogisticTransform(lo, hi)
             elif np.all(value > 0):
-                transform = "log"
+                transform = LogTransform()
             else:
-                transform = "linear"
-            # Plain floats: the bounds are static (hashed by the compiled functions), so a
-            # list or an array given by the user must not reach the module.
-            params.append(
-                FreeParameter(path, transform, None if bounds is None else (lo, hi), value)
-            )
+                transform = LinearTransform()
+            params.append(FreeParameter(path, transform, value))
             sizes.append(int(value.size))
         if not params:
             raise ValueError("no free parameters given")
@@ -251,14 +335,7 @@ class ParameterSpace(eqx.Module):
         out = []
         for p, t in zip(self.parameters, self._split(theta)):
             ref = jnp.asarray(p.reference, dtype=t.dtype).reshape(-1)
-            if p.transform == "log":
-                out.append(ref * jnp.exp(t))
-            elif p.transform == "logistic":
-                lo, hi = p.bounds
-                out.append(lo + (hi - lo) * jax.nn.sigmoid(t))
-            else:
-                scale = jnp.maximum(jnp.abs(ref), 1.0)
-                out.append(ref + t * scale)
+            out.append(p.transform.to_physical(t, ref))
         return jnp.concatenate(out)
 
     def to_theta(self, physical) -> jax.Array:
@@ -267,14 +344,7 @@ class ParameterSpace(eqx.Module):
         physical = jnp.asarray(physical, dtype=float)
         for p, v in zip(self.parameters, self._split(physical)):
             ref = jnp.asarray(p.reference, dtype=v.dtype).reshape(-1)
-            if p.transform == "log":
-                out.append(jnp.log(v / ref))
-            elif p.transform == "logistic":
-                lo, hi = p.bounds
-                s = (v - lo) / (hi - lo)
-                out.append(jnp.log(s) - jnp.log1p(-s))
-            else:
-                out.append((v - ref) / jnp.maximum(jnp.abs(ref), 1.0))
+            out.append(p.transform.to_theta(v, ref))
         return jnp.concatenate(out)
 
     def initial_physical(self) -> np.ndarray:

@@ -154,7 +154,7 @@ def assembly_margins(
     positive. jit, vmap and grad compatible; it never raises for a bad pose (its purpose).
     """
     out = {}
-    for name, bad, message in vehicle._value_checks():
+    for name, bad, message in vehicle.parameter_checks():
         out[f"{message} ({name})"] = _flag(~jnp.any(bad))
     if isinstance(vehicle, HalfCar):
         out["spring axis (|sin alpha|)"] = jnp.abs(jnp.sin(vehicle.alpha)) - tolerance

@@ -44,6 +44,7 @@ from .._io import replacing_folder, write_atomically
 from .._junction import DoubleWishboneSuspension, SwingAxleSuspension
 from .._kinematics import DOUBLE_WISHBONE_LOOPS, DoubleWishboneState, kinematic_curves
 from .._kinematics._curves import VARIABLES, _to_dataset
+from .._parameters import AbstractTransform, LinearTransform, LogTransform
 from .._results import RESULTS, from_optimistix
 from .._types import Array, ArrayLike, Float
 from ._assembly import AssemblyGuard, _column, _swing_axle_margins
@@ -253,11 +254,11 @@ class _GeometryProblem(eqx.Module):
 
     start: SwingAxleSuspension | DoubleWishboneSuspension
     labels: tuple[str, ...] = eqx.field(static=True)
-    kinds: tuple[str, ...] = eqx.field(static=True)  # "log", "linear"
+    # Lengths in log space, angles and points linearly on the arm's length scale.
+    transforms: tuple[AbstractTransform, ...]
     heights: Float[Array, " n1"]  # the design height first, then the travel points
     wheel_radius: Float[Array, ""]
     spring_rate: Float[Array, ""] | None
-    size: Float[Array, ""]
     targets: tuple[_Target, ...]
     tolerance: float = eqx.field(static=True)
     loop_tolerance: float = eqx.field(static=True)
@@ -265,9 +266,10 @@ class _GeometryProblem(eqx.Module):
     barrier_width: float = eqx.field(static=True)
 
     def values(self, theta) -> Float[Array, " p"]:
-        x0 = jnp.stack([_get(self.start, n) for n in self.labels])
-        log = jnp.array([k == "log" for k in self.kinds])
-        return jnp.where(log, x0 * jnp.exp(theta), x0 + self.size * theta)
+        return jnp.stack([
+            t.to_physical(theta[i], _get(self.start, n))
+            for i, (n, t) in enumerate(zip(self.labels, self.transforms))
+        ])  # fmt: skip
 
     def suspension(self, theta):
         return _with_values(self.start, self.labels, self.values(theta))
@@ -399,12 +401,12 @@ def _solve(problem: _GeometryProblem, solver, max_steps: int):
 # Names: free parameters and targets
 
 
-def _free_names(cls) -> dict[str, str]:
-    """Every scalar free name of a module type → its kind."""
-    out = {n: "log" for n in _LENGTHS[cls]}
-    out.update({n: "linear" for n in _ANGLES[cls]})
+def _free_names(cls) -> dict[str, type[AbstractTransform]]:
+    """Every scalar free name of a module type → its transform's class."""
+    out: dict[str, type[AbstractTransform]] = {n: LogTransform for n in _LENGTHS[cls]}
+    out.update({n: LinearTransform for n in _ANGLES[cls]})
     for p in _POINTS[cls]:
-        out.update({f"{p}_y": "linear", f"{p}_z": "linear"})
+        out.update({f"{p}_y": LinearTransform, f"{p}_z": LinearTransform})
     return out
 
 
@@ -465,7 +467,7 @@ def _expand_free(s, free: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ..
                 raise ValueError(f"free name {label!r} is given twice")
             labels.append(label)
     for label in labels:
-        if known[label] == "log" and not float(_get(s, label)) > 0:
+        if known[label] is LogTransform and not float(_get(s, label)) > 0:
             raise ValueError(
                 f"free length {label} = {float(_get(s, label)):g} m: a free length moves in "
                 "log space and must start positive"
@@ -579,17 +581,20 @@ def _unassemblable(problem, s, curves, named, label: str) -> str | None:
 def _build_problem(suspension, targets, free, travel, wheel_radius, spring_rate, guard):
     """The problem (names checked) and the targets' `(target, tolerance, weight)`."""
     labels, kinds = _expand_free(suspension, free)
+    size = jnp.asarray(float(suspension.geometry.r4))  # the arm's length: a move's scale
+    transforms = tuple(
+        LogTransform() if k is LogTransform else LinearTransform(size) for k in kinds
+    )
     wheel = _WHEEL[type(suspension)]
     base = float(getattr(suspension, wheel))
     heights = jnp.asarray(np.concatenate([[base], base + travel]))
     problem = _GeometryProblem(
         start=suspension,
         labels=labels,
-        kinds=kinds,
+        transforms=transforms,
         heights=heights,
         wheel_radius=jnp.asarray(float(wheel_radius)),
         spring_rate=None if spring_rate is None else jnp.asarray(float(spring_rate)),
-        size=jnp.asarray(float(suspension.geometry.r4)),
         targets=(),
         tolerance=float(guard.tolerance),
         loop_tolerance=float(guard.loop_tolerance),

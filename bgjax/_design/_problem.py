@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._metrics import ISO8608Road
-from .._models import FullCar, HalfCar, QuarterCar
+from .._models import AbstractLinearVehicle, FullCar, HalfCar, QuarterCar
 from .._parameters import ParameterSpace
 from .._roads import RoadProfile, wheel_inputs
 from .._simulate import ride_metrics, simulate, stack_profiles
@@ -136,7 +136,7 @@ class DesignProblem(eqx.Module):
         simulate_options: Mapping | None = None,
         physical_limits: Mapping | None = None,
     ):
-        if not hasattr(vehicle, "linear_model") or not hasattr(vehicle, "_value_checks"):
+        if not isinstance(vehicle, AbstractLinearVehicle):
             raise TypeError(
                 f"design needs a bgjax vehicle (QuarterCar, HalfCar, FullCar), got "
                 f"{type(vehicle).__name__}"

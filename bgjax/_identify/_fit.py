@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._models import NonlinearHalfCar
+from .._models import AbstractVehicle, LinearRideModel, NonlinearHalfCar
 from .._parameters import ParameterSpace
 from .._results import RESULTS, from_optimistix
 from .._simulate._nonlinear import simulate_nonlinear
@@ -177,13 +177,18 @@ class FitResult:
 
 
 def _check_runs(model, runs: Sequence[RideRun]):
+    if not isinstance(model, AbstractVehicle) or isinstance(model, LinearRideModel):
+        raise TypeError(
+            "fit needs a bgjax vehicle (QuarterCar, HalfCar, FullCar or NonlinearHalfCar), got "
+            f"{type(model).__name__}"
+        )
     if isinstance(runs, RideRun):
         runs = [runs]
     runs = list(runs)
     if not runs:
         raise ValueError("fit needs at least one run of data")
-    names = _output_names(model)
-    n_wheels = _n_road_inputs(model)
+    names = model.output_names
+    n_wheels = len(model.road_inputs)
     for r in runs:
         if r.road.n_wheels != n_wheels:
             raise ValueError(
@@ -198,20 +203,6 @@ def _check_runs(model, runs: Sequence[RideRun]):
                 f"{type(model).__name__}; its outputs are {names}"
             )
     return runs
-
-
-def _n_road_inputs(model) -> int:
-    if isinstance(model, NonlinearHalfCar):
-        return 2
-    return len(eqx.filter_eval_shape(lambda m: m.linear_model(), model).road_inputs)
-
-
-def _output_names(model):
-    if not hasattr(model, "linear_model"):
-        return model.output_names
-    # Abstractly: the names are static, and building the model here would cost a compilation
-    # of its own (the parameters' run-time checks come with the first simulation).
-    return eqx.filter_eval_shape(lambda m: m.linear_model(), model).output_names
 
 
 def _band_matrix(n, dt, band):
@@ -701,11 +692,7 @@ def _check_start_range(space: ParameterSpace, physical, theta) -> None:
     for i in np.nonzero(~np.isfinite(np.asarray(theta)))[0]:
         label = space.labels[i]
         p = next(q for q in space.parameters if label.split("[")[0] == q.path)
-        need = (
-            f"inside the bounds {p.bounds}"
-            if p.bounds is not None
-            else ("positive (it is fitted in log space)")
-        )
+        need = p.transform.requirement
         raise ValueError(f"start value of {label!r} ({physical[i]}) must be {need}")
 
 

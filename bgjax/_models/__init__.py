@@ -1,6 +1,7 @@
 """Ride models: the junction-structure core, the quarter, half and full cars, the nonlinear
 half car, modes, presets and vehicle files."""
 
+from ._base import AbstractVehicle as AbstractVehicle, ParameterCheck as ParameterCheck
 from ._files import (
     VehicleFileError as VehicleFileError,
     load_vehicle as load_vehicle,

@@ -12,6 +12,7 @@ from .._junction import (
     DirectSuspension,
     vehicle_transformers,
 )
+from ._base import ParameterCheck
 from ._linear import (
     AccelerationOutput,
     DisplacementOutput,
@@ -139,10 +140,11 @@ class FullCar(AbstractLinearVehicle):
     )
 
     def __check_init__(self):
-        for _, bad, message in self._value_checks():
+        for _, bad, message in self.parameter_checks():
             _raise_if_concrete(bad, message)
 
-    def _value_checks(self):
+    def parameter_checks(self) -> list[ParameterCheck]:
+        """Masses, inertias, stiffnesses and lengths positive, damping non-negative."""
         positive = ("m_s", "I_xx", "I_yy", "m_u", "k_s", "k_t", "a", "b", "t_f", "t_r")
         checks = [
             (name, _not_positive(getattr(self, name)), f"{name} must be positive")
@@ -152,7 +154,7 @@ class FullCar(AbstractLinearVehicle):
             (name, _negative(getattr(self, name)), f"{name} must be non-negative")
             for name in ("b_s", "b_t")
         ]
-        return checks
+        return [ParameterCheck(*check) for check in checks]
 
     def corner_positions(self) -> tuple[Float[Array, " 4"], Float[Array, " 4"]]:
         """Longitudinal and lateral positions `(x_c, y_c)` of the corners from the centre of
@@ -202,7 +204,7 @@ class FullCar(AbstractLinearVehicle):
         the class docstring.
         """
         car = self
-        for name, bad, message in self._value_checks():
+        for name, bad, message in self.parameter_checks():
             checked = _error_if_traced(getattr(car, name), bad, message)
             car = eqx.tree_at(lambda c, n=name: getattr(c, n), car, checked)
         dtype = car.m_s.dtype

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 from .._junction import Corner, SwingArmSuspension, vehicle_transformers
 from .._kinematics import SwingAxle
 from .._types import Array, ArrayLike, Float, as_float, is_concrete
+from ._base import ParameterCheck
 from ._linear import (
     AccelerationOutput,
     ElementDeflectionOutput,
@@ -88,11 +89,13 @@ class HalfCar(AbstractLinearVehicle):
     elements = ("suspension_1", "suspension_2", "tyre_1", "tyre_2")
 
     def __check_init__(self):
-        for name, bad, message in self._value_checks():
+        for name, bad, message in self.parameter_checks():
             if is_concrete(bad) and bool(bad):
                 raise ValueError(f"{message}, got {name} = {getattr(self, name)}")
 
-    def _value_checks(self):
+    def parameter_checks(self) -> list[ParameterCheck]:
+        """Masses, inertia, stiffnesses and lengths positive, damping non-negative, and a
+        spring-damper axis that is not horizontal."""
         checks = [(n, ~(getattr(self, n) > 0), f"{n} must be positive") for n in _POSITIVE]
         checks += [
             (n, ~(getattr(self, n) >= 0), f"{n} must be non-negative") for n in _NON_NEGATIVE
@@ -105,7 +108,7 @@ class HalfCar(AbstractLinearVehicle):
                 "transformer is singular and cannot carry the body",
             )
         )
-        return checks
+        return [ParameterCheck(*check) for check in checks]
 
     @classmethod
     def from_swing_axle(
@@ -133,7 +136,7 @@ class HalfCar(AbstractLinearVehicle):
 
     def _checked(self) -> "HalfCar":
         model = self
-        for name, bad, message in self._value_checks():
+        for name, bad, message in self.parameter_checks():
             value = eqx.error_if(getattr(model, name), bad, message)
             model = eqx.tree_at(lambda m, n=name: getattr(m, n), model, value)
         return model

@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._types import as_float, is_concrete
+from ._base import AbstractVehicle, ParameterCheck
 
 __all__ = [
     "AbstractOutputChannel",
@@ -292,7 +293,7 @@ def _check_names(names: tuple[str, ...], n: int, what: str, size_from: str) -> N
 # The model.
 
 
-class LinearRideModel(eqx.Module):
+class LinearRideModel(AbstractVehicle):
     """A closed linear ride model built from a junction structure (seed eqs. 4.53–4.61).
 
     `M q̈ + B q̇ + K q = E F + K̄_p z0 + B̄_p ż0` with `K = Tᵀ diag(k) T`, `B = Tᵀ diag(b) T`,
@@ -371,15 +372,17 @@ class LinearRideModel(eqx.Module):
             channel.check(self)
         _check_names(self.output_names, len(self.outputs), "output names", "outputs")
         # Tier 2: value invariants, for concrete values (traced ones: see `_checked`).
-        for _, bad, message in self._value_checks():
+        for _, bad, message in self.parameter_checks():
             _raise_if_concrete(bad, message)
 
-    def _value_checks(self):
+    def parameter_checks(self) -> list[ParameterCheck]:
+        """The mass matrix symmetric positive definite, stiffnesses positive, damping
+        non-negative."""
         mass = jax.lax.stop_gradient(self.mass)
         scale = jnp.max(jnp.abs(mass))
         asymmetric = jnp.max(jnp.abs(mass - mass.T)) > 1e-12 * scale
         not_definite = jnp.any(jnp.isnan(jnp.linalg.cholesky(0.5 * (mass + mass.T))))
-        return [
+        checks = [
             (
                 "mass",
                 _not_positive(jnp.diagonal(mass)),
@@ -390,11 +393,12 @@ class LinearRideModel(eqx.Module):
             ("stiffness", _not_positive(self.stiffness), "element stiffnesses must be positive"),
             ("damping", _negative(self.damping), "element damping must be non-negative"),
         ]
+        return [ParameterCheck(*check) for check in checks]
 
     def _checked(self) -> LinearRideModel:
         # Tier 3: run-time checks of traced values; the returned arrays carry them.
         model = self
-        for field, bad, message in self._value_checks():
+        for field, bad, message in self.parameter_checks():
             checked = _error_if_traced(getattr(model, field), bad, message)
             model = eqx.tree_at(lambda m, f=field: getattr(m, f), model, checked)
         return model

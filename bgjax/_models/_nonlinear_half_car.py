@@ -44,7 +44,7 @@ Inputs `u = [F (4: heave force, roll moment, wheel forces), z0 (2), ż0 (2)]`, a
 model's.
 """
 
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
@@ -52,6 +52,7 @@ import jax.numpy as jnp
 
 from .._kinematics import SwingAxle, SwingAxleState
 from .._types import Array, ArrayLike, Bool, Float, as_float, is_concrete
+from ._base import AbstractVehicle, ParameterCheck
 from ._half_car import HalfCar
 from ._static import STANDARD_GRAVITY
 
@@ -100,7 +101,7 @@ class NonlinearHalfCarStatics(NamedTuple):
     tyre_force: Float[Array, " 2"]
 
 
-class NonlinearHalfCar(eqx.Module):
+class NonlinearHalfCar(AbstractVehicle):
     """Roll-plane half car whose swing axles move through their nonlinear kinematics.
 
     The conventions (coordinates, frames, signs, preloads) are in this module's docstring;
@@ -144,8 +145,9 @@ class NonlinearHalfCar(eqx.Module):
     b_p2: Float[Array, ""] = eqx.field(converter=_scalar)
     g: Float[Array, ""] = eqx.field(default=STANDARD_GRAVITY, converter=_scalar)
 
-    coordinates = ("heave", "roll", "wheel_1", "wheel_2")
-    output_names = (
+    coordinates: ClassVar[tuple[str, ...]] = ("heave", "roll", "wheel_1", "wheel_2")
+    road_inputs: ClassVar[tuple[str, ...]] = ("road_1", "road_2")
+    output_names: ClassVar[tuple[str, ...]] = (
         "heave_acceleration",
         "roll_acceleration",
         "sprung_acceleration_1",
@@ -217,10 +219,10 @@ class NonlinearHalfCar(eqx.Module):
             model = eqx.tree_at(getter, model, eqx.error_if(getter(model), bad, message))
         return model
 
-    def _valid(self) -> Bool[Array, ""]:
-        """Whether every parameter check passes, as a (traced) boolean: the non-raising
-        counterpart of `_checked`, for trial points of optimisers and sweeps."""
-        return ~jnp.any(jnp.stack([bad for _, _, bad, _ in self._value_checks()]))
+    def parameter_checks(self) -> list[ParameterCheck]:
+        """Masses, inertia, stiffnesses and link lengths positive, damping non-negative,
+        chassis points finite."""
+        return [ParameterCheck(path, bad, text) for path, _, bad, text in self._value_checks()]
 
     # ------------------------------------------------------------------------------------
     # Kinematics

@@ -6,6 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._base import ParameterCheck
 from ._linear import (
     AccelerationOutput,
     DisplacementOutput,
@@ -68,10 +69,11 @@ class QuarterCar(AbstractLinearVehicle):
     b_t: Float[Array, ""] = eqx.field(converter=_scalar)
 
     def __check_init__(self):
-        for _, bad, message in self._value_checks():
+        for _, bad, message in self.parameter_checks():
             _raise_if_concrete(bad, message)
 
-    def _value_checks(self):
+    def parameter_checks(self) -> list[ParameterCheck]:
+        """Masses and stiffnesses positive, damping non-negative."""
         checks = [
             (name, _not_positive(getattr(self, name)), f"{name} must be positive")
             for name in ("m_s", "m_u", "k_s", "k_t")
@@ -80,7 +82,7 @@ class QuarterCar(AbstractLinearVehicle):
             (name, _negative(getattr(self, name)), f"{name} must be non-negative")
             for name in ("b_s", "b_t")
         ]
-        return checks
+        return [ParameterCheck(*check) for check in checks]
 
     def gravity_force(self, g: float = 9.80665) -> Float[Array, " 2"]:
         """Generalised gravity force on `q = [z_s, z_u]` [N]."""
@@ -96,7 +98,7 @@ class QuarterCar(AbstractLinearVehicle):
         """
         p = {
             name: _error_if_traced(getattr(self, name), bad, message)
-            for name, bad, message in self._value_checks()
+            for name, bad, message in self.parameter_checks()
         }
         sprung, unsprung = jnp.eye(2, dtype=p["m_s"].dtype)
         suspension = _suspension_row(sprung, unsprung)

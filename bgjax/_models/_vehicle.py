@@ -5,12 +5,13 @@ import abc
 
 import equinox as eqx
 
+from ._base import AbstractVehicle
 from ._linear import LinearRideModel
 
 __all__ = ["AbstractLinearVehicle"]
 
 
-class AbstractLinearVehicle(eqx.Module):
+class AbstractLinearVehicle(AbstractVehicle):
     """A vehicle with a linear closed model (`QuarterCar`, `HalfCar`, `FullCar`).
 
     Its closed forms are compiled once per vehicle structure (`eqx.filter_jit`): repeated
@@ -41,7 +42,17 @@ class AbstractLinearVehicle(eqx.Module):
         """Power-variable state space `(A, B, C, D)`, `x = [p, δ]` (momenta, deflections)."""
         return self.linear_model().power_variable_state_space()
 
+    def _structure(self) -> LinearRideModel:
+        # Abstractly: the names are static, and building the model would cost a compilation
+        # of its own (the parameters' run-time checks come with the first simulation).
+        return eqx.filter_eval_shape(lambda vehicle: vehicle.linear_model(), self)
+
     @property
     def output_names(self) -> tuple[str, ...]:
         """The output channel names, in the order of the rows of `C` and `D`."""
-        return self.linear_model().output_names
+        return self._structure().output_names
+
+    @property
+    def road_inputs(self) -> tuple[str, ...]:
+        """The road inputs (one per wheel), in the order of the columns of `K̄_p`, `B̄_p`."""
+        return self._structure().road_inputs

@@ -69,7 +69,7 @@ def _prepare(model: NonlinearHalfCar, checks: bool):
         model = model._checked()
         return model, model._statics(), jnp.asarray(True)
     statics, ok = model._statics_and_validity()
-    return model, statics, ok & model._valid()
+    return model, statics, ok & model.parameters_valid()
 
 
 @eqx.filter_jit

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._models import LinearRideModel, NonlinearHalfCar
+from .._models import AbstractLinearVehicle, LinearRideModel, NonlinearHalfCar
 from .._roads import WheelInputs
 from .._types import ArrayLike, as_float
 from ._lti import SimulationResult, simulate_lti
@@ -21,9 +21,12 @@ def linear_model_of(model) -> LinearRideModel:
     """The [`bgjax.LinearRideModel`][] of a vehicle (or the model itself)."""
     if isinstance(model, LinearRideModel):
         return model
-    if hasattr(model, "linear_model"):
+    if isinstance(model, AbstractLinearVehicle):
         return model.linear_model()
-    raise TypeError(f"cannot simulate a {type(model).__name__}: it has no linear_model()")
+    raise TypeError(
+        f"cannot simulate a {type(model).__name__} as a linear model: expected a bgjax "
+        "AbstractLinearVehicle (QuarterCar, HalfCar, FullCar) or a LinearRideModel"
+    )
 
 
 def simulate(

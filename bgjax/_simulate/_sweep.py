@@ -26,7 +26,13 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._io import write_atomically
 from .._metrics import dynamic_tyre_load, suspension_working_space, weighted_rms
-from .._models import LinearRideModel, NonlinearHalfCar, static_tyre_loads
+from .._models import (
+    AbstractLinearVehicle,
+    AbstractVehicle,
+    LinearRideModel,
+    NonlinearHalfCar,
+    static_tyre_loads,
+)
 from .._roads import RoadProfile, wheel_inputs
 from .._roads._profile import _LAYOUTS
 from ._lti import SimulationResult
@@ -158,12 +164,13 @@ def _batch_size(tree) -> int:
 
 def _value_checks_pass(vehicle) -> jax.Array:
     """Whether a (traced) vehicle passes its models' value checks, without raising."""
-    checks = getattr(vehicle, "_value_checks", None)
-    if checks is None:
-        return jnp.asarray(True)
-    # Each check is `(name, [value,] bad, message)`.
-    bad = [jnp.any(c[-2]) for c in checks()]
-    return ~jnp.any(jnp.stack(bad)) if bad else jnp.asarray(True)
+    if not isinstance(vehicle, AbstractVehicle):
+        raise TypeError(
+            f"sweep's build must return a bgjax vehicle (an AbstractVehicle such as QuarterCar, "
+            f"HalfCar, FullCar, NonlinearHalfCar or a LinearRideModel), got "
+            f"{type(vehicle).__name__}"
+        )
+    return vehicle.parameters_valid()
 
 
 @eqx.filter_jit
@@ -244,8 +251,8 @@ def _streams(build, params, metrics, options) -> tuple[bool, str]:
     vehicle = eqx.filter_eval_shape(build, jax.tree.map(lambda x: x[0], params))
     if isinstance(vehicle, NonlinearHalfCar):
         return False, "the nonlinear-geometry half car has no exact linear recursion"
-    if not (isinstance(vehicle, LinearRideModel) or hasattr(vehicle, "linear_model")):
-        return False, f"a {type(vehicle).__name__} has no linear_model()"
+    if not isinstance(vehicle, (LinearRideModel, AbstractLinearVehicle)):
+        return False, f"a {type(vehicle).__name__} is not a linear vehicle"
     return True, ""
 
 
