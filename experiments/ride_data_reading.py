@@ -79,7 +79,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
          force: bool = False) -> dict:  # fmt: skip
     """Run the benchmark and write `ride_data_reading.json` and `.md`."""
     import bgjax
-    from bgjax._identify._files import _read_csv, _read_csv_rows
+    from bgjax._identify._readers import _read_csv, _read_csv_rows
 
     out = default_out_dir(NAME, quick) if out_dir is None else Path(out_dir)
     names = [out / f"{NAME}.json", out / f"{NAME}.md"]

@@ -18,14 +18,9 @@ from hypothesis import given, settings, strategies as st
 
 import bgjax
 from bgjax._identify._data import RideRun
-from bgjax._identify._files import (
-    _LAYOUTS,
-    RIDE_DATA_UNITS,
-    RideDataError,
-    load_ride_data,
-    ride_data_columns,
-    save_ride_data,
-)
+from bgjax._identify._formats import _LAYOUTS, RIDE_DATA_UNITS, RideDataError, ride_data_columns
+from bgjax._identify._loading import load_ride_data
+from bgjax._identify._saving import save_ride_data
 
 N = 120  # above the default minimum of 100 samples
 DT = 0.01
@@ -273,7 +268,7 @@ def test_csv_table_reads_every_written_number_exactly(
     CRLF, a comment preamble, padded or quoted cells, with or without a last line break) read
     back bit-exactly, the same by the fast parse (quoted cells excepted, which it leaves to the
     other) and the row-by-row reader, with the row numbers of the file's lines."""
-    from bgjax._identify._files import _read_csv, _read_csv_fast, _read_csv_rows
+    from bgjax._identify._readers import _read_csv, _read_csv_fast, _read_csv_rows
 
     path = tmp_path_factory.mktemp("csv") / "log.csv"
     cell = (lambda v: f'"{v!r}"') if quoted else (lambda v: f"  {v!r} ") if padded else repr
@@ -311,7 +306,7 @@ def test_csv_table_reads_every_written_number_exactly(
 def test_csv_fast_parse_defers_to_the_row_reader_where_it_cannot_vouch(tmp_path, body):
     """Files the fast parse could misread (row numbers moved, NaN of a missing cell) go to the
     row-by-row reader, which reads them or names the row and column that is wrong."""
-    from bgjax._identify._files import _read_csv, _read_csv_fast, _read_csv_rows
+    from bgjax._identify._readers import _read_csv, _read_csv_fast, _read_csv_rows
 
     path = tmp_path / "log.csv"
     path.write_text(body)
