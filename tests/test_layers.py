@@ -1,0 +1,61 @@
+"""The package's layers: no module imports one of a layer above it or beside it (design and
+identification both build on simulation and the parameter space, and not on each other)."""
+
+import ast
+from pathlib import Path
+
+import bgjax
+
+ROOT = Path(bgjax.__file__).resolve().parent
+
+# Bottom to top. A unit is a subpackage (`_models`) or a top-level module (`_parameters`).
+LAYERS = [
+    {"_types", "_io", "_results"},
+    {"_kinematics"},
+    {"_junction"},
+    {"_models"},
+    {"_parameters", "_roads"},
+    {"_metrics"},
+    {"_simulate"},
+    {"_identify", "_design"},
+    {"cli", "__init__"},
+    {"__main__"},  # `python -m bgjax`: the command line
+]
+RANK = {unit: i for i, layer in enumerate(LAYERS) for unit in layer}
+
+
+def _unit(path: Path) -> str:
+    return path.relative_to(ROOT).parts[0].removesuffix(".py")
+
+
+def _imported_units(path: Path):
+    """`(line, unit)` of each import of another unit of the package (relative or absolute)."""
+    depth = len(path.relative_to(ROOT).parts) - 1  # folders between bgjax/ and the file
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                parts = (node.module or "").split(".")
+                if parts[0] == "bgjax" and len(parts) > 1:
+                    yield node.lineno, parts[1]
+            elif node.level > depth and node.module:
+                yield node.lineno, node.module.split(".")[0]
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                parts = alias.name.split(".")
+                if parts[0] == "bgjax" and len(parts) > 1:
+                    yield node.lineno, parts[1]
+
+
+def test_every_unit_has_a_layer():
+    units = {_unit(p) for p in ROOT.rglob("*.py")}
+    assert units - {"data"} <= set(RANK), sorted(units - set(RANK))
+
+
+def test_no_module_imports_a_layer_above_or_beside_it():
+    wrong = []
+    for path in sorted(ROOT.rglob("*.py")):
+        unit = _unit(path)
+        for line, target in _imported_units(path):
+            if target != unit and RANK[target] >= RANK[unit]:
+                wrong.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert not wrong, wrong
