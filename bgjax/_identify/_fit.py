@@ -328,6 +328,83 @@ def fit(
     options = forward_mode_adjoint(check_simulate_options(model, options))
     if covariance not in ("hac", "classical"):
         raise ValueError(f"covariance must be 'hac' or 'classical', got {covariance!r}")
+    problem, methods, given, warmups, skips = _build_problem(
+        model, runs, space, weights, options, initial_state, warmup, band
+    )
+
+    if solver is None:
+        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    theta_starts = _start_points(model, space, starts, n_starts, spread, key)
+
+    best = theta_starts[0]
+    if theta_starts.shape[0] > 1:
+        losses = np.asarray(_solve_starts(solver, problem, theta_starts, max_steps))
+        losses = np.where(np.isfinite(losses), losses, np.inf)
+        best = theta_starts[int(np.argmin(losses))]
+
+    theta, history, n_steps, converged, reason, code, final = _iterate(
+        solver,
+        problem,
+        best,
+        max_steps,
+        progress,
+        lambda theta: _start_failure(model, space, runs, options, theta),
+    )
+    p_hat, dp_dtheta = (np.asarray(x) for x in _physical(space, theta))
+    r = np.asarray(final.residuals)
+    # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
+    jac = np.asarray(final.jacobian) / dp_dtheta
+    ranks = [int(k) for k in final.state_ranks]
+    cov, corr, unidentifiable, white = _uncertainty(
+        problem, final, jac, r, p_hat, dp_dtheta, runs, skips, ranks,
+        covariance=covariance, threshold=identifiability_threshold,
+    )  # fmt: skip
+    labels, std = space.labels, cov.std
+    starts_out = tuple(
+        None if isinstance(model, NonlinearHalfCar) and given[i] is None else np.asarray(x)
+        for i, x in enumerate(final.initial_states)
+    )
+    model_hat = _apply(space, model, jnp.asarray(p_hat))
+    return FitResult(
+        model=model_hat,
+        labels=labels,
+        start=np.asarray(_physical(space, best)[0]),
+        estimate=p_hat,
+        std=std,
+        lower=p_hat - _Z95 * std,
+        upper=p_hat + _Z95 * std,
+        covariance=cov.matrix,
+        correlation=corr,
+        residuals=r,
+        loss=0.5 * float(r @ r),
+        history=history,
+        n_steps=n_steps,
+        converged=converged,
+        reason=reason,
+        result=code,
+        unidentifiable=unidentifiable,
+        starts_tried=int(theta_starts.shape[0]),
+        classical_std=cov.classical_std,
+        covariance_method=covariance,
+        initial_states=starts_out,
+        initial_state_method=tuple(
+            "estimate (warm-up left out)" if m == "estimate" and not e else m
+            for m, e in zip(methods, problem.estimate_initial)
+        ),
+        state_names=_state_names(model),
+        warmup=tuple(float(w) for w in warmups),
+        whiteness=tuple(white),
+        run_names=tuple(r.name for r in runs),
+        channels=tuple(r.channels for r in runs),
+        weights={c: float(weights.get(c, 1.0)) for r in runs for c in r.channels},
+        band=None if band is None else (float(band[0]), float(band[1])),
+    )
+
+
+def _build_problem(model, runs, space, weights, options, initial_state, warmup, band):
+    """The fit as a pure function of θ: initial states, warm-ups, channel scales and bands
+    per run. **Returns** `(problem, methods, given, warmups, skips)`."""
     methods, given = _initial_state_spec(model, runs, initial_state)
     warmups = _warmups(model, runs, warmup, methods)
     skips = []
@@ -377,11 +454,12 @@ def fit(
                                for m in methods),
         skips=tuple(skips),
     )  # fmt: skip
+    return problem, methods, given, warmups, skips
 
-    if solver is None:
-        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
-    # Start values.
+def _start_points(model, space, starts, n_starts, spread, key) -> jax.Array:
+    """The starts in θ, `(n, P)`: the model's own values (or the user's `starts`, each
+    checked), then `n_starts − 1` random ones around them."""
     p0 = space.initial_physical()
     # θ of the model's own values: 0 for log and linear transforms, the logit for bounded ones.
     theta_starts = [np.asarray(_to_theta(space, p0))]
@@ -407,26 +485,14 @@ def fit(
         extra_theta = jax.vmap(lambda p: _to_theta(space, p))(jnp.asarray(extra))
         theta_starts += list(np.asarray(extra_theta))
     theta_starts = jnp.asarray(np.stack(theta_starts))
+    return theta_starts
 
-    best = theta_starts[0]
-    if theta_starts.shape[0] > 1:
-        losses = np.asarray(_solve_starts(solver, problem, theta_starts, max_steps))
-        losses = np.where(np.isfinite(losses), losses, np.inf)
-        best = theta_starts[int(np.argmin(losses))]
 
-    theta, history, n_steps, converged, reason, code, final = _iterate(
-        solver,
-        problem,
-        best,
-        max_steps,
-        progress,
-        lambda theta: _start_failure(model, space, runs, options, theta),
-    )
-    p_hat, dp_dtheta = (np.asarray(x) for x in _physical(space, theta))
-    r = np.asarray(final.residuals)
-    # ∂r/∂p from ∂r/∂θ and the (diagonal) reparameterisation dp/dθ.
-    jac = np.asarray(final.jacobian) / dp_dtheta
-    ranks = [int(k) for k in final.state_ranks]
+def _uncertainty(problem, final, jac, r, p_hat, dp_dtheta, runs, skips, ranks, *,
+                 covariance, threshold):  # fmt: skip
+    """The covariance at the optimum, the combinations the data cannot separate, and each
+    channel's residual whiteness, with the warnings they call for (at the caller of `fit`).
+    **Returns** `(cov, correlation, unidentifiable, whiteness)`."""
     cov = _covariance(
         jac,
         r,
@@ -434,9 +500,9 @@ def fit(
         residual_blocks(problem),
         method=covariance,
         n_nuisance=sum(ranks),
-        threshold=identifiability_threshold,
+        threshold=threshold,
     )
-    labels = space.labels
+    labels = problem.space.labels
     std = cov.std
     unidentifiable = [_combination(cov.vt[i], labels) for i in np.nonzero(cov.weak)[0]]
     confounded = []
@@ -466,7 +532,7 @@ def fit(
                 " With the initial states estimated, the runs may be too short to "
                 "separate the initial transient from the parameters."
             )
-        warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
+        warnings.warn(message, IdentifiabilityWarning, stacklevel=3)
     elif confounded:
         warnings.warn(
             "the runs are too short to separate the initial transient from the parameters: "
@@ -475,7 +541,7 @@ def fit(
             "initial states. Give longer runs, or pass initial_state='equilibrium' (or the "
             "states) if they are known.",
             IdentifiabilityWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov.matrix / np.outer(std, std)
@@ -498,47 +564,9 @@ def fit(
             f"not white (Ljung–Box p < {WHITENESS_LEVEL}); the intervals are likely too "
             "narrow. Use covariance='hac'.",
             UserWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
-    starts_out = tuple(
-        None if isinstance(model, NonlinearHalfCar) and given[i] is None else np.asarray(x)
-        for i, x in enumerate(final.initial_states)
-    )
-    model_hat = _apply(space, model, jnp.asarray(p_hat))
-    return FitResult(
-        model=model_hat,
-        labels=labels,
-        start=np.asarray(_physical(space, best)[0]),
-        estimate=p_hat,
-        std=std,
-        lower=p_hat - _Z95 * std,
-        upper=p_hat + _Z95 * std,
-        covariance=cov.matrix,
-        correlation=corr,
-        residuals=r,
-        loss=0.5 * float(r @ r),
-        history=history,
-        n_steps=n_steps,
-        converged=converged,
-        reason=reason,
-        result=code,
-        unidentifiable=unidentifiable,
-        starts_tried=int(theta_starts.shape[0]),
-        classical_std=cov.classical_std,
-        covariance_method=covariance,
-        initial_states=starts_out,
-        initial_state_method=tuple(
-            "estimate (warm-up left out)" if m == "estimate" and not e else m
-            for m, e in zip(methods, problem.estimate_initial)
-        ),
-        state_names=_state_names(model),
-        warmup=tuple(float(w) for w in warmups),
-        whiteness=tuple(white),
-        run_names=tuple(r.name for r in runs),
-        channels=tuple(r.channels for r in runs),
-        weights={c: float(weights.get(c, 1.0)) for r in runs for c in r.channels},
-        band=None if band is None else (float(band[0]), float(band[1])),
-    )
+    return cov, corr, unidentifiable, white
 
 
 def _road_free_runs(runs) -> bool:
