@@ -18,6 +18,9 @@ from pathlib import Path
 
 __all__ = [
     "check_finite",
+    "median_time",
+    "pass_fail",
+    "timed",
     "default_out_dir",
     "figure_png",
     "jit_if_quick",
@@ -141,6 +144,32 @@ def jit_if_quick(quick: bool, fn: Callable) -> Callable:
     import jax
 
     return jax.jit(fn)
+
+
+def timed(fn: Callable[[], object]) -> float:
+    """Wall time of one call of `fn`, until its (JAX) results are ready."""
+    import time
+
+    import jax
+
+    start = time.perf_counter()
+    jax.block_until_ready(fn())
+    return time.perf_counter() - start
+
+
+def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
+    """Median wall time of `repeats` calls of an already warmed-up `fn` (each until its
+    results are ready), and all the times. For a speed-up, `paired_speedup` is the measure:
+    medians taken one after the other see different machine loads."""
+    import statistics
+
+    times = [timed(fn) for _ in range(max(1, repeats))]
+    return statistics.median(times), times
+
+
+def pass_fail(ok: bool) -> str:
+    """A target's verdict as the reports print it."""
+    return "PASS" if ok else "FAIL"
 
 
 def paired_speedup(fast: Callable[[], object], slow: Callable[[], object], pairs: int, *,

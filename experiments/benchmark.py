@@ -54,10 +54,8 @@ from __future__ import annotations
 import json
 import os
 import platform
-import statistics
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -67,10 +65,13 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    median_time,
     paired_speedup,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
+    timed,
     write_outputs,
 )
 
@@ -225,18 +226,6 @@ def _block(out):
     import jax
 
     return jax.block_until_ready(out)
-
-
-def _timed(fn: Callable[[], object]) -> float:
-    start = time.perf_counter()
-    _block(fn())
-    return time.perf_counter() - start
-
-
-def _median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
-    """Median wall time of `repeats` calls of an already warmed-up `fn`, and all the times."""
-    times = [_timed(fn) for _ in range(max(1, repeats))]
-    return statistics.median(times), times
 
 
 def relative_error(x: np.ndarray, reference: np.ndarray) -> float:
@@ -403,8 +392,8 @@ def _gpu_batched(car, inputs, config: BenchmarkConfig, n_steps: int, n_states: i
     try:
         car_g, inputs_g = jax.device_put((car, inputs), gpus[0])
         batched = jax.jit(jax.vmap(lambda v, i: bgjax.simulate(v, i), in_axes=(None, 0)))
-        first = _timed(lambda: batched(car_g, inputs_g))
-        steady, times = _median_time(lambda: batched(car_g, inputs_g), config.repeats_slow)
+        first = timed(lambda: batched(car_g, inputs_g))
+        steady, times = median_time(lambda: batched(car_g, inputs_g), config.repeats_slow)
     except Exception as e:  # the GPU part is optional: report and carry on
         return {"device": str(gpus[0]), "error": f"{type(e).__name__}: {e}"}
     n = config.n_profiles
@@ -525,7 +514,7 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
     def streaming():
         return bgjax.sweep(build, params, roads, [config.speed], **kw)
 
-    first = _timed(lambda: streaming().success)
+    first = timed(lambda: streaming().success)
     result = streaming()
 
     # The floor's setup (untimed): per member the step matrix, its inputs and initial state.
@@ -562,7 +551,7 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
     def floor():
         return floor_jit(steps, inputs, x0, 4)
 
-    floor_first = _timed(floor)
+    floor_first = timed(floor)
     _, squares, peaks = (np.asarray(x) for x in floor())
     rms = np.sqrt(squares / n_times)
     suffixes = ("_FL", "_FR", "_RL", "_RR")
@@ -584,8 +573,8 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
         def trajectory():
             return bgjax.sweep(build, params, roads, [config.speed], streaming=False, **kw)
 
-        trajectory_first = _timed(lambda: trajectory().success)
-        trajectory_s = _timed(lambda: trajectory().success)
+        trajectory_first = timed(lambda: trajectory().success)
+        trajectory_s = timed(lambda: trajectory().success)
         old = trajectory()
         assert old.success.all()
         versus_trajectory = _relative_difference(result.metrics, old.metrics)
@@ -687,8 +676,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
 
         progress("bgjax, one profile")
         single = jax.jit(lambda vehicle, i: bgjax.simulate(vehicle, i))
-        first = _timed(lambda: single(car, inputs))
-        steady, times = _median_time(lambda: single(car, inputs), config.repeats_fast)
+        first = timed(lambda: single(car, inputs))
+        steady, times = median_time(lambda: single(car, inputs), config.repeats_fast)
         out = single(car, inputs)
         methods["bgjax_single"] = dict(
             label="bgjax exact, one profile", n_profiles=1, time_per_profile_s=steady,
@@ -699,8 +688,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
 
         progress(f"bgjax, {config.n_profiles} profiles (vmap)")
         batched = jax.jit(jax.vmap(lambda v, i: bgjax.simulate(v, i), in_axes=(None, 0)))
-        first = _timed(lambda: batched(car, batch))
-        steady, times = _median_time(lambda: batched(car, batch), config.repeats_slow)
+        first = timed(lambda: batched(car, batch))
+        steady, times = median_time(lambda: batched(car, batch), config.repeats_slow)
         states = np.asarray(batched(car, batch).states[: config.error_members])
         del out
         sub = jax.tree.map(lambda x: np.asarray(x[: config.error_members]), batch)
@@ -739,8 +728,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         def lsim():
             return _lsim_run(lsim_system, b_rate, d_rate, ts, road, road_rate, x0)
 
-        first = _timed(lsim)
-        steady, times = _median_time(lsim, config.repeats_fast)
+        first = timed(lsim)
+        steady, times = median_time(lsim, config.repeats_fast)
         methods["scipy_lsim"] = dict(
             label="scipy.signal.lsim (interp=True, shifted state)", n_profiles=1,
             time_per_profile_s=steady, first_call_s=first, compile_s=None, repeats=len(times),
@@ -754,8 +743,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         def forced():
             return _forced_response_run(control_system, b_rate, d_rate, ts, road, road_rate, x0)
 
-        first = _timed(forced)
-        steady, times = _median_time(forced, config.repeats_fast)
+        first = timed(forced)
+        steady, times = median_time(forced, config.repeats_fast)
         methods["control_forced_response"] = dict(
             label="python-control forced_response (shifted state)", n_profiles=1,
             time_per_profile_s=steady, first_call_s=first, compile_s=None, repeats=len(times),
@@ -768,8 +757,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         def ivp():
             return _solve_ivp_run(a, b, c, d, ts, road, road_rate, x0, config.rtol, config.atol)
 
-        first = _timed(ivp)
-        steady, times = _median_time(ivp, config.repeats_slow)
+        first = timed(ivp)
+        steady, times = median_time(ivp, config.repeats_slow)
         methods["scipy_solve_ivp_rk45"] = dict(
             label=f"scipy solve_ivp RK45 (rtol {config.rtol:g}, atol {config.atol:g})",
             n_profiles=1, time_per_profile_s=steady, first_call_s=first, compile_s=None,
@@ -780,8 +769,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         progress("bgjax diffrax path (Tsit5, adaptive)")
         adaptive = jax.jit(lambda v, i: bgjax.simulate(
             v, i, method="diffrax", rtol=config.rtol, atol=config.atol))  # fmt: skip
-        first = _timed(lambda: adaptive(car, inputs))
-        steady, times = _median_time(lambda: adaptive(car, inputs), config.repeats_slow)
+        first = timed(lambda: adaptive(car, inputs))
+        steady, times = median_time(lambda: adaptive(car, inputs), config.repeats_slow)
         methods["bgjax_diffrax_tsit5"] = dict(
             label=f"bgjax diffrax Tsit5 (rtol {config.rtol:g}, atol {config.atol:g})",
             n_profiles=1, time_per_profile_s=steady, first_call_s=first,
@@ -811,8 +800,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         gradient = eqx.filter_jit(eqx.filter_grad(loss))
         if config.time_forward:
             forward = eqx.filter_jit(loss)
-            first_forward = _timed(lambda: forward(car, inputs))
-            t_forward, _ = _median_time(lambda: forward(car, inputs), config.repeats_fast)
+            first_forward = timed(lambda: forward(car, inputs))
+            t_forward, _ = median_time(lambda: forward(car, inputs), config.repeats_fast)
         else:  # the same scalar from the one-profile simulation (compiled above), untimed
 
             def forward(vehicle, i):
@@ -820,8 +809,8 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
                 return np.mean(heave**2)
 
             first_forward = t_forward = None
-        first_gradient = _timed(lambda: gradient(car, inputs))
-        t_gradient, _ = _median_time(lambda: gradient(car, inputs), config.repeats_fast)
+        first_gradient = timed(lambda: gradient(car, inputs))
+        t_gradient, _ = median_time(lambda: gradient(car, inputs), config.repeats_fast)
         grads = gradient(car, inputs)
         # Central difference along k_s (all corners scaled together) as a sanity check.
         eps = 1e-5
@@ -887,7 +876,7 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
                 threshold=threshold,
                 measured=value,
                 factor_of_target=factor,
-                status="PASS" if ok else "FAIL",
+                status=pass_fail(ok),
             )
         )
     target = "nonlinear half car >= 100x faster than solve_ivp at equal tolerance"
@@ -896,7 +885,7 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         targets.append(dict(key="nonlinear_half_car_speedup_vs_solve_ivp",
                             target=f"{target} (rtol {tight['rtol']:g})", threshold=100.0,
                             measured=tight["speedup"], factor_of_target=tight["speedup"] / 100.0,
-                            status="PASS" if tight["speedup"] >= 100.0 else "FAIL"))  # fmt: skip
+                            status=pass_fail(tight["speedup"] >= 100.0)))  # fmt: skip
     else:
         targets.append(dict(key="nonlinear_half_car_speedup_vs_solve_ivp", target=target,
                             threshold=100.0, measured=None, factor_of_target=None,

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from experiments._common import default_out_dir, refuse_existing, run_cli, write_outputs
+from experiments._common import default_out_dir, pass_fail, refuse_existing, run_cli, write_outputs
 
 NAME = "cli_second_run"
 
@@ -122,7 +122,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         f"| {k} | {v['first_s']:.2f} | {v['second_s']:.2f} | {100 * v['ratio']:.0f} % |"
         for k, v in rows.items()
     ]
-    lines += [""] + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()]
+    lines += [""] + [f"- {k}: {pass_fail(v)}" for k, v in results["targets"].items()]
     table = "\n".join(lines) + "\n"
     files = write_outputs(names, (json.dumps(results, indent=1) + "\n", table))
     print(table)

@@ -38,6 +38,7 @@ import numpy as np
 from experiments._common import (
     default_out_dir,
     jit_if_quick,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -271,7 +272,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
                 "",
             ]
         )
-        + [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in results["targets"].items()]
+        + [f"- {k}: {pass_fail(v)}" for k, v in results["targets"].items()]
         + [""]
     )
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"

@@ -36,6 +36,7 @@ import numpy as np
 from experiments._common import (
     default_out_dir,
     figure_png,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -257,7 +258,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
             f"{100 * s['coverage']:.1f} % | {100 * s['coverage_classical']:.1f} % |",
             "",
         ]
-    lines += [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in targets.items()] + [""]
+    lines += [f"- {k}: {pass_fail(v)}" for k, v in targets.items()] + [""]
     table = "\n".join(lines)
     files = write_outputs(names, (json.dumps(results, indent=1) + "\n", table, _plot(fits)))
     print(table)

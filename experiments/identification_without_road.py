@@ -41,6 +41,7 @@ import numpy as np
 from experiments._common import (
     default_out_dir,
     figure_png,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -435,7 +436,7 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
             f"{''.join(r['road_classes'])} |"
         )
     lines.append("")
-    lines += [f"- {k}: {'PASS' if v else 'FAIL'}" for k, v in targets.items()] + [""]
+    lines += [f"- {k}: {pass_fail(v)}" for k, v in targets.items()] + [""]
     table = "\n".join(lines)
     ts, road, _ = make_run(0, duration=duration, rate=rate)
     png = _plot(fits["free"], ts, road - road.mean(axis=0), fits["first_estimate"])

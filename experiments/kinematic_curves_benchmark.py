@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import os
-import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -47,7 +46,9 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    median_time,
     paired_speedup,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
@@ -203,15 +204,6 @@ def numpy_double_wishbone_curves(g: dict, J, L, E, travel, *, wheel_radius: floa
 # The benchmark
 
 
-def _median_call(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def _cases(config: CurvesConfig):
     from bgjax import DoubleWishbone, SwingAxle
 
@@ -259,15 +251,15 @@ def _measure(case: dict, config: CurvesConfig) -> dict:
         differences[name] = float(np.max(np.abs(got[both] - want[both]), initial=0.0))
 
     paired = paired_speedup(bgjax_dict, case["numpy"], config.pairs)
-    dataset_s = _median_call(
+    dataset_s = median_time(
         lambda: kinematic_curves(mechanism, travel=travel, **points, **common), config.repeats
-    )
+    )[0]
     jit_s = None
     if config.time_inside_jit:
         inside_jit = jax.jit(lambda t: kinematic_curves(mechanism, travel=t, **points, **common,
                                                         as_dataset=False))  # fmt: skip
         jax.block_until_ready(inside_jit(travel))
-        jit_s = _median_call(lambda: jax.block_until_ready(inside_jit(travel)), config.repeats)
+        jit_s = median_time(lambda: inside_jit(travel), config.repeats)[0]
     return {
         "label": case["label"],
         "n_travel": int(len(travel)),
@@ -294,7 +286,7 @@ def run_benchmark(config: CurvesConfig, *, progress: Callable[[str], None] = pri
         dict(key=f"{key}_speedup", target=f"{m['label']}: speed-up over the numpy/scipy route "
              f">= {SPEEDUP_TARGET:g} ({m['n_travel']} points, alternating rounds)",
              threshold=SPEEDUP_TARGET, measured=m["speedup"],
-             status="PASS" if m["speedup"] >= SPEEDUP_TARGET else "FAIL")
+             status=pass_fail(m["speedup"] >= SPEEDUP_TARGET))
         for key, m in results["mechanisms"].items()
     ]  # fmt: skip
     return results

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import json
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -57,10 +56,13 @@ import numpy as np
 from experiments._common import (
     check_finite,
     default_out_dir,
+    median_time,
     paired_speedup,
+    pass_fail,
     quick_compilation,
     refuse_existing,
     run_cli,
+    timed,
     write_outputs,
 )
 
@@ -254,15 +256,6 @@ def _problem(quick: bool):
     return truth, road
 
 
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(max(1, repeats)):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
-
-
 def simulation_benchmark(quick: bool, progress=print) -> dict:
     import equinox as eqx
     import jax
@@ -283,9 +276,8 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
                 bgjax.simulate(model, road, rtol=rtol, atol=atol, throw=False).states
             )
         )
-        t = time.perf_counter()
-        states = jax.block_until_ready(run(truth, road))
-        first = time.perf_counter() - t
+        first = timed(lambda: run(truth, road))
+        states = run(truth, road)
         # A batch of parameter sets (spring stiffness spread ±20 %) through jax.vmap. A quick
         # run leaves it out: it would be a second compilation of the same simulation.
         n_batch = batch_first = batch_s = None
@@ -295,11 +287,8 @@ def simulation_benchmark(quick: bool, progress=print) -> dict:
             batched = eqx.filter_jit(
                 jax.vmap(lambda kk: run(eqx.tree_at(lambda m: m.k_1, truth, kk), road))
             )
-            t = time.perf_counter()
-            jax.block_until_ready(batched(jnp.asarray(k)))
-            batch_first = time.perf_counter() - t
-            batch_s = _median_time(lambda: jax.block_until_ready(batched(jnp.asarray(k))),
-                                   5) / n_batch  # fmt: skip
+            batch_first = timed(lambda: batched(jnp.asarray(k)))
+            batch_s = median_time(lambda: batched(jnp.asarray(k)), 5)[0] / n_batch
         progress(f"solve_ivp RK45 at rtol {rtol:g}, timed in turn with bgjax")
         ivp = solve_ivp_run(car, ts, elevation, rate, rtol, atol)
         # Alternating rounds of both, the speed-up the median of the rounds' ratios (see
@@ -526,7 +515,7 @@ def _targets(sim: dict, ident: dict) -> list[dict]:
             r["status"] = "SKIP"
             continue
         ok = r["measured"] <= r["threshold"] if kind == "max" else r["measured"] >= r["threshold"]
-        r["status"] = "PASS" if ok else "FAIL"
+        r["status"] = pass_fail(ok)
     return rows
 
 
