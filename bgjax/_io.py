@@ -4,10 +4,10 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["replacing_folder", "write_atomically"]
+__all__ = ["replacing_folder", "write_atomically", "write_files_atomically"]
 
 
 @contextlib.contextmanager
@@ -27,18 +27,22 @@ def replacing_folder(out: str | os.PathLike, force: bool) -> Iterator[Path]:
         )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    aside = None
     try:
         yield tmp
         if out.exists():
             aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
             os.replace(out, aside / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(aside, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        os.replace(tmp, out)
     except BaseException:
+        if aside is not None and (aside / out.name).exists():  # moved aside: put it back
+            os.replace(aside / out.name, out)
         shutil.rmtree(tmp, ignore_errors=True)
+        if aside is not None:
+            shutil.rmtree(aside, ignore_errors=True)
         raise
+    if aside is not None:
+        shutil.rmtree(aside, ignore_errors=True)
 
 
 def write_atomically(target: Path, content: bytes, overwrite: bool) -> None:
@@ -53,29 +57,83 @@ def write_atomically(target: Path, content: bytes, overwrite: bool) -> None:
     - `overwrite`: replace an existing `target`; without it an existing file (even one that
         appears while this call writes) raises `FileExistsError` and is left as it was.
     """
-    fd, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as file:
-            file.write(content)
-            file.flush()
-            os.fsync(file.fileno())
-        os.chmod(temporary, 0o644)  # mkstemp's 0600 is meant for secrets, not data
-        if overwrite:
-            os.replace(temporary, target)
-            return
-        try:
-            # a hard link fails if the target appeared meanwhile: never clobber a file
-            os.link(temporary, target)
-        except FileExistsError:
-            raise FileExistsError(
-                f"{target} exists; refusing to overwrite it (pass overwrite=True)."
-            ) from None
-        except OSError:  # a file system without hard links
+    write_files_atomically({Path(target): content}, overwrite)
+
+
+def _refuse(target: Path):
+    return FileExistsError(f"{target} exists; refusing to overwrite it (pass overwrite=True).")
+
+
+def write_files_atomically(contents: Mapping[Path, bytes], overwrite: bool) -> None:
+    """Write several files as one: every file's new content, or (after an error at any point)
+    every file as it was, so a data file and its sidecar never mix two saves.
+
+    Each content goes to a temporary file beside its target first (written and synced); only
+    then are the targets replaced, in order, each existing one moved aside under a fresh name
+    and put back if a later step fails, and removed when all are in place.
+
+    **Arguments:**
+
+    - `contents`: target path → its bytes.
+    - `overwrite`: replace existing targets; without it any existing target (even one that
+        appears while this call writes) raises `FileExistsError`, and nothing is written.
+    """
+    contents = {Path(t): c for t, c in contents.items()}
+    if not overwrite:
+        for target in contents:
             if target.exists():
-                raise FileExistsError(
-                    f"{target} exists; refusing to overwrite it (pass overwrite=True)."
-                ) from None
-            os.replace(temporary, target)
+                raise _refuse(target)
+    temporaries: dict[Path, str] = {}
+    placed: list[tuple[Path, str | None]] = []  # (target, where its old file was moved)
+    try:
+        for target, content in contents.items():
+            fd, temporary = tempfile.mkstemp(
+                dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+            )
+            temporaries[target] = temporary
+            with os.fdopen(fd, "wb") as file:
+                file.write(content)
+                file.flush()
+                os.fsync(file.fileno())
+            os.chmod(temporary, 0o644)  # mkstemp's 0600 is meant for secrets, not data
+        for target, temporary in temporaries.items():
+            if overwrite:
+                aside = None
+                if target.exists():
+                    fd, aside = tempfile.mkstemp(
+                        dir=target.parent, prefix=f".{target.name}.", suffix=".old"
+                    )
+                    os.close(fd)
+                    try:
+                        os.replace(target, aside)
+                    except BaseException:
+                        os.unlink(aside)
+                        raise
+                placed.append((target, aside))
+                os.replace(temporary, target)
+                continue
+            try:
+                # a hard link fails if the target appeared meanwhile: never clobber a file
+                os.link(temporary, target)
+            except FileExistsError:
+                raise _refuse(target) from None
+            except OSError:  # a file system without hard links
+                if target.exists():
+                    raise _refuse(target) from None
+                os.replace(temporary, target)
+            placed.append((target, None))
+    except BaseException:
+        for target, aside in reversed(placed):  # back as it was
+            if aside is not None:
+                os.replace(aside, target)
+            else:
+                target.unlink(missing_ok=True)
+        raise
+    else:
+        for _, aside in placed:
+            if aside is not None:
+                os.unlink(aside)
     finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+        for temporary in temporaries.values():
+            if os.path.exists(temporary):
+                os.unlink(temporary)

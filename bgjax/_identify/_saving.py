@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .._io import write_atomically as _write_atomically
+from .._io import write_files_atomically
 from ._data import RideRun
 from ._formats import _LAYOUTS, DEFAULT_TIME_TOLERANCE, FORMAT_VERSION, _Table
 from ._loading import _build_run
@@ -95,33 +95,18 @@ def save_ride_data(
     if suffix == ".csv":
         lines = [",".join(columns)]
         lines += [",".join(repr(float(x)) for x in row) for row in data.tolist()]
-        outputs = {
-            path: ("\n".join(lines) + "\n").encode("utf-8"),
+        outputs = {  # the sidecar first: a data file without its sidecar is not loadable
             path.with_suffix(".json"): meta_text.encode("utf-8"),
+            path: ("\n".join(lines) + "\n").encode("utf-8"),
         }
     else:
         buffer = io.BytesIO()
         arrays = {name: data[:, j] for j, name in enumerate(columns)}
         np.savez(buffer, **arrays, metadata=np.asarray(meta_text))
         outputs = {path: buffer.getvalue()}
-    if not overwrite:
-        for target in outputs:
-            if target.exists():
-                raise FileExistsError(
-                    f"{target} exists; refusing to overwrite it (pass overwrite=True)."
-                )
-    written: list[Path] = []
-    try:
-        # the sidecar first: a data file without its sidecar is not loadable
-        for target in reversed(list(outputs)):
-            _write_atomically(target, outputs[target], overwrite)
-            written.append(target)
-    except BaseException:
-        if not overwrite:
-            for target in written:  # only files this call created
-                target.unlink(missing_ok=True)
-        raise
-    return list(outputs)
+    # Data file and sidecar as one: both new, or (after any error) both as they were.
+    write_files_atomically(outputs, overwrite)
+    return sorted(outputs, key=lambda p: p.suffix == ".json")  # the data file first
 
 
 def _layout_of(run: RideRun) -> str:
