@@ -4,24 +4,11 @@ import jax
 import numpy as np
 import pytest
 import scipy.linalg
+from helpers import FULL_CAR_ASYMMETRIC as FC
 
 import bgjax
 from bgjax._models import CORNERS, FullCar, modal_analysis
 
-FC = dict(
-    m_s=1450.0,
-    I_xx=520.0,
-    I_yy=2300.0,
-    m_u=[38.0, 39.0, 34.0, 35.0],
-    k_s=[32e3, 31e3, 27e3, 28e3],
-    b_s=[2600.0, 2500.0, 2200.0, 2300.0],
-    k_t=[210e3, 205e3, 200e3, 198e3],
-    b_t=[80.0, 90.0, 70.0, 75.0],
-    a=1.15,
-    b=1.55,
-    t_f=1.58,
-    t_r=1.54,
-)
 # Left-right symmetric, front and rear different.
 SYMMETRIC = dict(
     m_s=1400.0,

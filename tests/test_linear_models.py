@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from helpers import QUARTER_CAR_CORNER as QC, assert_spectra_match
+from helpers import FULL_CAR_ASYMMETRIC as FC, QUARTER_CAR_CORNER as QC, assert_spectra_match
 
 import bgjax
 from bgjax._models import (
@@ -21,20 +21,6 @@ from bgjax._models import (
     QuarterCar,
 )
 
-FC = dict(
-    m_s=1450.0,
-    I_xx=520.0,
-    I_yy=2300.0,
-    m_u=[38.0, 39.0, 34.0, 35.0],
-    k_s=[32e3, 31e3, 27e3, 28e3],
-    b_s=[2600.0, 2500.0, 2200.0, 2300.0],
-    k_t=[210e3, 205e3, 200e3, 198e3],
-    b_t=[80.0, 90.0, 70.0, 75.0],
-    a=1.15,
-    b=1.55,
-    t_f=1.58,
-    t_r=1.54,
-)
 FREQUENCIES_HZ = (0.3, 1.1, 4.0, 11.0, 27.0)
 FULL_WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 
