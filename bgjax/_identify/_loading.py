@@ -209,15 +209,9 @@ def _load_one(path: Path, resample, min_samples: int, time_tolerance: float) -> 
     return _build_run(table, meta, meta_path, resample, min_samples, time_tolerance)
 
 
-def _build_run(
-    table: _Table,
-    meta: dict[str, Any],
-    meta_path: Path,
-    resample: float | None,
-    min_samples: int,
-    time_tolerance: float,
-) -> RideRun:
-    path = table.path
+def _check_metadata(meta: dict[str, Any], meta_path: Path, path: Path):
+    """The sidecar's layout, road input, speed, wheelbase and name, each checked:
+    `(layout_name, road_input, speed, wheelbase, name)`."""
     layout_name = meta["layout"]
     if not isinstance(layout_name, str) or layout_name not in _LAYOUTS:
         raise RideDataError(
@@ -256,10 +250,12 @@ def _build_run(
     if not isinstance(name, str) or not name:
         raise RideDataError(meta_path, f"'name' must be a non-empty string, got {name!r}.")
 
-    quantities = _check_columns(table, layout_name, road_input)
-    factors = _check_units(table, meta, meta_path, quantities)
-    _check_sensors(meta, meta_path, table.columns)
+    return layout_name, road_input, speed, wheelbase, name
 
+
+def _in_si_units(table: _Table, factors: list[float], min_samples: int) -> np.ndarray:
+    """The table's values, all finite and enough of them, converted to SI."""
+    path = table.path
     data = table.data
     if not np.isfinite(data).all():
         sample, column = np.argwhere(~np.isfinite(data))[0]
@@ -282,6 +278,13 @@ def _build_run(
     for j, f in enumerate(factors):
         if f != 1.0:
             data[:, j] *= f
+    return data
+
+
+def _uniform_time(table: _Table, data, resample, min_samples: int, time_tolerance: float):
+    """`(ts, data)` on a uniform time grid: the file's own, checked (strictly increasing,
+    steps within `time_tolerance` of the median step), or `resample`'s, interpolated."""
+    path = table.path
     ts = data[:, 0]
     steps = np.diff(ts)
     if np.any(steps <= 0):
@@ -322,6 +325,30 @@ def _build_run(
         grid = ts[0] + resample * np.arange(n)
         data = np.stack([grid] + [np.interp(grid, ts, col) for col in data[:, 1:].T], axis=1)
         ts = grid
+
+    return ts, data
+
+
+def _build_run(
+    table: _Table,
+    meta: dict[str, Any],
+    meta_path: Path,
+    resample: float | None,
+    min_samples: int,
+    time_tolerance: float,
+) -> RideRun:
+    """The run of one file's table and metadata, in steps: the metadata, the columns and
+    their units, the values in SI, the time grid (checked or resampled), the run."""
+    path = table.path
+    layout_name, road_input, speed, wheelbase, name = _check_metadata(meta, meta_path, path)
+    layout = _LAYOUTS[layout_name]
+
+    quantities = _check_columns(table, layout_name, road_input)
+    factors = _check_units(table, meta, meta_path, quantities)
+    _check_sensors(meta, meta_path, table.columns)
+
+    data = _in_si_units(table, factors, min_samples)
+    ts, data = _uniform_time(table, data, resample, min_samples, time_tolerance)
 
     jump_ts = _jump_times(meta, meta_path, factors[0])
     columns = table.columns
