@@ -25,8 +25,11 @@ def replacing_folder(out: str | os.PathLike, force: bool) -> Iterator[Path]:
             f"output folder {out} exists; pass force=True (--force on the command line) to "
             "replace it"
         )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as error:
+        raise _unwritable(out, error) from None
     aside = None
     try:
         yield tmp
@@ -60,6 +63,14 @@ def write_atomically(target: Path, content: bytes, overwrite: bool) -> None:
     write_files_atomically({Path(target): content}, overwrite)
 
 
+def _unwritable(target: Path, error: OSError) -> OSError:
+    """The error of a folder that cannot be written, naming what was to be written there
+    (the system's error names a temporary file the user never asked for)."""
+    return type(error)(
+        error.errno, f"cannot write {target}: {error.strerror or error} (in {target.parent})"
+    )
+
+
 def _refuse(target: Path):
     return FileExistsError(f"{target} exists; refusing to overwrite it (pass overwrite=True).")
 
@@ -87,9 +98,12 @@ def write_files_atomically(contents: Mapping[Path, bytes], overwrite: bool) -> N
     placed: list[tuple[Path, str | None]] = []  # (target, where its old file was moved)
     try:
         for target, content in contents.items():
-            fd, temporary = tempfile.mkstemp(
-                dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
-            )
+            try:
+                fd, temporary = tempfile.mkstemp(
+                    dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+                )
+            except OSError as error:
+                raise _unwritable(target, error) from None
             temporaries[target] = temporary
             with os.fdopen(fd, "wb") as file:
                 file.write(content)

@@ -116,3 +116,20 @@ def test_a_report_folder_is_replaced_whole_or_not_at_all(tmp_path, step):
         with _io.replacing_folder(out, force=False):
             pass
     np.testing.assert_equal(sorted(p.name for p in out.iterdir()), ["result.json", "table.txt"])
+
+
+@pytest.mark.parametrize("name", WRITERS)
+def test_a_folder_that_cannot_be_written_gives_an_error_naming_the_target(tmp_path, name):
+    # Simulated: the suite may run as root, which writes into read-only folders.
+    write = WRITERS[name]
+    write(tmp_path, seed=0)
+    before = _snapshot(tmp_path)
+    denied = PermissionError(13, "Permission denied")
+    with unittest.mock.patch.object(_io.tempfile, "mkstemp", side_effect=denied):
+        with pytest.raises(PermissionError, match=r"cannot write .*(run\.json|car\.json)"):
+            write(tmp_path, seed=1)
+    assert _snapshot(tmp_path) == before
+    with unittest.mock.patch.object(_io.tempfile, "mkdtemp", side_effect=denied):
+        with pytest.raises(PermissionError, match="cannot write .*report: Permission denied"):
+            with _io.replacing_folder(tmp_path / "report", force=True):
+                pass
