@@ -26,6 +26,7 @@ __all__ = [
     "jit_if_quick",
     "quick_compilation",
     "refuse_existing",
+    "relative_error",
     "run_cli",
     "write_atomic",
     "write_outputs",
@@ -165,6 +166,19 @@ def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[flo
 
     times = [timed(fn) for _ in range(max(1, repeats))]
     return statistics.median(times), times
+
+
+def relative_error(x, reference) -> float:
+    """`max |x − x_ref| / max |x_ref|` per state (the last axis; over time and batch), the
+    worst state; a state that is zero throughout the reference counts absolutely."""
+    import numpy as np
+
+    reference = np.asarray(reference)
+    x = np.asarray(x).reshape(-1, reference.shape[-1])
+    reference = reference.reshape(-1, reference.shape[-1])
+    scale = np.max(np.abs(reference), axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    return float(np.max(np.max(np.abs(x - reference), axis=0) / scale))
 
 
 def pass_fail(ok: bool) -> str:

@@ -70,6 +70,7 @@ from experiments._common import (
     pass_fail,
     quick_compilation,
     refuse_existing,
+    relative_error,
     run_cli,
     timed,
     write_outputs,
@@ -226,15 +227,6 @@ def _block(out):
     import jax
 
     return jax.block_until_ready(out)
-
-
-def relative_error(x: np.ndarray, reference: np.ndarray) -> float:
-    """`max |x − x_exact| / max |x_exact|` per state (over time and batch), worst state."""
-    x = np.asarray(x).reshape(-1, reference.shape[-1])
-    reference = np.asarray(reference).reshape(-1, reference.shape[-1])
-    scale = np.max(np.abs(reference), axis=0)
-    scale = np.where(scale > 0, scale, 1.0)
-    return float(np.max(np.max(np.abs(x - reference), axis=0) / scale))
 
 
 # --------------------------------------------------------------------------------------------

@@ -61,6 +61,7 @@ from experiments._common import (
     pass_fail,
     quick_compilation,
     refuse_existing,
+    relative_error,
     run_cli,
     timed,
     write_outputs,
@@ -228,12 +229,6 @@ def piecewise_reference(car, ts, elevation, rate):
         pieces.append(sol.sol(ts[inside]).T)
         x = sol.y[:, -1]
     return np.concatenate(pieces)
-
-
-def relative_error(x, reference) -> float:
-    """`max |x − x_ref| / max |x_ref|` per state, worst state."""
-    scale = np.max(np.abs(reference), axis=0)
-    return float(np.max(np.max(np.abs(np.asarray(x) - reference), axis=0) / scale))
 
 
 # --------------------------------------------------------------------------------------------
