@@ -533,3 +533,19 @@ def test_mechanism_junction_structure_conserves_power():
     np.testing.assert_allclose(
         np.sum(e_e * v_e, axis=1), np.sum(e_s * v_s, axis=1), rtol=1e-10, atol=1e-12
     )
+
+
+def test_kinematic_matrix_columns_of_chosen_inputs_are_those_of_the_whole_matrix():
+    axle = bgjax.SwingAxle(r1=0.25, r2=0.2, r4=0.4)
+    state = axle.solve_position(jnp.array([0.25, 0.45]), jnp.zeros(2), 0.02)
+    whole = axle.kinematic_matrix(state)
+    part = axle.kinematic_matrix(state, inputs=("v_Gz", "v_Ly"))
+    np.testing.assert_array_equal(part, whole[:, [4, 0]])
+    dw = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.304, rho4=-1.736)
+    pose = dw.solve_position(jnp.array([0.05, 0.3]), jnp.array([0.25, 0.45]), jnp.zeros(2), 0.02)
+    whole = dw.kinematic_matrix(pose)
+    np.testing.assert_allclose(
+        dw.kinematic_matrix(pose, inputs=("v_Rz",)), whole[:, [6]], rtol=1e-13, atol=1e-15
+    )
+    with pytest.raises(ValueError, match="independent variables"):
+        axle.kinematic_matrix(state, inputs=("v_Rz",))

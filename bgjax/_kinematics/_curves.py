@@ -75,13 +75,14 @@ def _swing_axle_rebuild(axle: SwingAxle, points, travel, angles):
 
 def _swing_axle_measure(axle: SwingAxle, points, travel, state):
     L, E = points
-    a = axle.kinematic_matrix(state, check=False)  # [ω_s, ω_h, β̇1, v_Gy] by [.., v_Gz]
+    # [ω_s, ω_h, β̇1, v_Gy] by v_Gz: the one column the rates over travel need
+    a = axle.kinematic_matrix(state, check=False, inputs=("v_Gz",))
     return {
         "wheel": jnp.stack([state.G_y, travel]),
         "carrier": state.beta5,
         "damper_length": state.beta1 + axle.r2,
-        "motion_ratio": a[2, 4],
-        "carrier_rate": a[1, 4],
+        "motion_ratio": a[2, 0],
+        "carrier_rate": a[1, 0],
         # The arm turns about the pivot E: the instant centre, (y, z, 1) in homogeneous form.
         "instant_centre": jnp.concatenate([E, jnp.ones((1,), E.dtype)]),
     }
@@ -104,15 +105,16 @@ def _double_wishbone_rebuild(dw: DoubleWishbone, points, travel, angles):
 
 def _double_wishbone_measure(dw: DoubleWishbone, points, travel, state):
     J, L, E = points
-    a = dw.kinematic_matrix(state, check=False)  # [ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] by [.., v_Rz]
+    # [ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] by v_Rz: the one column the rates over travel need
+    a = dw.kinematic_matrix(state, check=False, inputs=("v_Rz",))
     # The kingpin's instant centre: where the lower arm's line E→G meets the upper arm's J→B.
     lower, upper = _line(E, state.beta5), _line(J, state.beta7)
     return {
         "wheel": jnp.stack([state.R_y, travel]),
         "carrier": state.beta8,
         "damper_length": state.beta1 + dw.r2,
-        "motion_ratio": a[4, 6],
-        "carrier_rate": a[3, 6],
+        "motion_ratio": a[4, 0],
+        "carrier_rate": a[3, 0],
         "instant_centre": jnp.cross(lower, upper),  # third entry: sin(β7 − β5)
     }
 

@@ -214,7 +214,18 @@ class LoopElimination(eqx.Module):
             blocks.append(phi)
         return jax.scipy.linalg.block_diag(*blocks)
 
-    def __call__(self, pose, *, check: bool = True, rcond_min: float = 1e-9) -> LoopSolution:
+    def __call__(
+        self,
+        pose,
+        *,
+        check: bool = True,
+        rcond_min: float = 1e-9,
+        inputs: Sequence[str] | None = None,
+    ) -> LoopSolution:
+        """**Arguments:** `pose` for the bodies' matrices; `check` and `rcond_min` as above;
+        `inputs`: independent variables whose columns of `Ψ` (and `A_m`, `Y_I`) to compute,
+        in that order (default all). Columns are independent of each other,
+        `Ψ e_j = (I − Y_D)⁻¹ Y_I e_j`, so fewer of them is the same numbers for less work."""
         phi = self.body_matrix(pose)
         # Y = X_S Φ_m X_E, written with the index arrays instead of 0/1 products.
         y = phi[np.asarray(self._output_index)]
@@ -222,6 +233,14 @@ class LoopElimination(eqx.Module):
         y_global = y_global.at[:, np.asarray(self._input_index)].add(y)
         n_ind = len(self.independent)
         y_i, y_d = y_global[:, :n_ind], y_global[:, n_ind:]
+        if inputs is not None:
+            unknown = [name for name in inputs if name not in self.independent]
+            if unknown or isinstance(inputs, str) or not inputs:
+                raise ValueError(
+                    f"inputs must be a non-empty sequence of independent variables "
+                    f"{self.independent}, got {inputs!r}"
+                )
+            y_i = y_i[:, np.asarray([self.independent.index(name) for name in inputs])]
         lhs = jnp.eye(y_d.shape[0], dtype=y_d.dtype) - y_d
         s = jnp.linalg.svd(jax.lax.stop_gradient(lhs), compute_uv=False)
         rcond = s[-1] / s[0]

@@ -16,6 +16,8 @@ elimination ([`LoopElimination`][]) from body matrices that are themselves deriv
 bodies' velocity constraints (`M0⁻¹ M1`), none typed in by hand.
 """
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax.numpy as jnp
 import optimistix as optx
@@ -275,15 +277,19 @@ class SwingAxle(eqx.Module):
         return jnp.stack([st.beta6, st.beta5, st.beta1, st.G_y])
 
     @eqx.filter_jit
-    def kinematic_matrix(self, state: SwingAxleState, *, check: bool = True) -> Float[Array, "4 5"]:
+    def kinematic_matrix(
+        self, state: SwingAxleState, *, check: bool = True, inputs: Sequence[str] | None = None
+    ) -> Float[Array, "4 n_inputs"]:
         """`A_m` of eq. (4.37): `[ω_s, ω_h, β̇1, v_Gy] = A_m [v_Ly, v_Lz, v_Ey, v_Ez, v_Gz]`.
 
         With `check` (default) a singular pose (arm vertical, zero-length column, an
         unresolvable loop) raises at run time; `check=False` skips those checks (and their
         cost), for solvers' inner loops that keep the pose away from singularities themselves
-        and report non-finite results as failures.
+        and report non-finite results as failures. `inputs` (names of `input_names`) keeps
+        only those columns, in that order: e.g. `("v_Gz",)` for the rates over wheel travel.
         """
-        return SWING_AXLE_LOOPS((self, state, check), check=check).kinematic_matrix
+        loops = SWING_AXLE_LOOPS((self, state, check), check=check, inputs=inputs)
+        return loops.kinematic_matrix
 
     def causality_determinants(self, state: SwingAxleState) -> dict[str, Float[Array, ""]]:
         """`det M0` of each body at this pose: a zero marks a singular pose (arm vertical,
@@ -481,14 +487,19 @@ class DoubleWishbone(eqx.Module):
 
     @eqx.filter_jit
     def kinematic_matrix(
-        self, state: DoubleWishboneState, *, check: bool = True
-    ) -> Float[Array, "6 7"]:
+        self,
+        state: DoubleWishboneState,
+        *,
+        check: bool = True,
+        inputs: Sequence[str] | None = None,
+    ) -> Float[Array, "6 n_inputs"]:
         """`A_m` of eq. (4.44):
         `[ω_h, ω_s, ω_b, ω_k, β̇1, v_Ry] = A_m [v_Jy, v_Jz, v_Ly, v_Lz, v_Ey, v_Ez, v_Rz]`.
 
-        `check` as in [`SwingAxle.kinematic_matrix`][]: `check=False` skips the run-time checks
-        of singular poses."""
-        return DOUBLE_WISHBONE_LOOPS((self, state, check), check=check).kinematic_matrix
+        `check` and `inputs` as in [`SwingAxle.kinematic_matrix`][]: `check=False` skips the
+        run-time checks of singular poses; `inputs` keeps only those columns."""
+        loops = DOUBLE_WISHBONE_LOOPS((self, state, check), check=check, inputs=inputs)
+        return loops.kinematic_matrix
 
     def causality_determinants(self, state: DoubleWishboneState) -> dict[str, Float[Array, ""]]:
         """`det M0`-type quantities whose zeros are singular poses: lower/upper arm vertical,
