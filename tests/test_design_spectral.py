@@ -146,6 +146,22 @@ def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(designed
     assert result.record()["infeasible"] == ["tyre_load_ratio"]
 
 
+def test_roads_of_other_classes_reuse_the_compiled_design(designed):
+    # The same problem structure as `designed` on classes C and D: the class letters are
+    # labels, the roughness numbers data; only the labels of the result differ.
+    car = bgjax.example_quarter_car()
+    result = design(car, _roads("C", "D"), SPEEDS, free=FREE, limits=LIMITS, steps=200)
+    assert result.n_traces == 0
+    assert result.road_labels == ("class C", "class D")
+    roads = [
+        bgjax.ISO8608Road(roughness=bgjax.iso8608_roughness(c), tracks=bgjax.IndependentTracks())
+        for c in "CD"
+    ]
+    by_roughness = design(car, roads, SPEEDS, free=FREE, limits=LIMITS, steps=200)
+    assert by_roughness.n_traces == 0
+    np.testing.assert_allclose(by_roughness.parameters, result.parameters, rtol=1e-12)
+
+
 def test_mixed_batches_and_bad_roads():
     car = bgjax.example_quarter_car()
     spectral = bgjax.ISO8608Road("C")

@@ -203,8 +203,11 @@ def _optimise(
             f"(AssemblyGuard): {failing}"
         )
 
+    # Without its labels: a design on other road classes is the same program.
+    unlabelled = problem.without_labels()
+
     def run_step(carry, w, scales):
-        return _design_step(problem, settings, carry, w, scales)
+        return _design_step(unlabelled, settings, carry, w, scales)
 
     theta0 = jnp.broadcast_to(jnp.asarray(problem.theta_start), (n, n_free))
     carry = (

@@ -13,6 +13,7 @@ A batch may hold both; each run's metrics are then the names both routes define 
 spectrum has no peaks).
 """
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from typing import Literal
@@ -83,6 +84,18 @@ def _road_label(route: int, index: int, spectra) -> str:
     return spectra[index].label if route == 1 else f"road_{index}"
 
 
+def _unlabelled(road: ISO8608Road) -> ISO8608Road:
+    """The road's spectrum without its class letter (a static label)."""
+    return ISO8608Road(
+        roughness=road.roughness,
+        waviness=road.waviness,
+        min_spatial_frequency=road.min_spatial_frequency,
+        max_spatial_frequency=road.max_spatial_frequency,
+        tracks=road.tracks,
+        quadrature=road.quadrature,
+    )
+
+
 class DesignProblem(eqx.Module):
     """A design problem: vehicle, free parameters, batch of roads × speeds and limits.
 
@@ -120,6 +133,16 @@ class DesignProblem(eqx.Module):
     # (physical limit key, the vehicle metric names it constrains)
     physical_limit_metrics: tuple[tuple[str, tuple[str, ...]], ...] = eqx.field(static=True)
     road_order: tuple[tuple[int, int], ...] = eqx.field(static=True)
+
+    def without_labels(self) -> "DesignProblem":
+        """The same problem without its names for people (the road labels, the stationary
+        roads' class letters), which are static and so would make a design on roads of other
+        classes compile anew; the compiled step takes this one."""
+        new = copy.copy(self)
+        # Frozen module, private copy: set the two label fields on the copy only.
+        object.__setattr__(new, "road_labels", tuple("" for _ in self.road_labels))
+        object.__setattr__(new, "spectra", tuple(_unlabelled(road) for road in self.spectra))
+        return new
 
     def __init__(
         self,
