@@ -11,7 +11,7 @@ import pytest
 import scipy.linalg
 
 import bgjax
-from bgjax._design import DesignProblem, design
+from bgjax._design import DesignProblem, design, pareto_front
 from bgjax._design._physical import physical_metrics
 
 G = bgjax.STANDARD_GRAVITY
@@ -144,6 +144,29 @@ def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(designed
     text = result.format_table()
     assert "infeasible: tyre_load_ratio" in text and "NO: infeasible" in text
     assert result.record()["infeasible"] == ["tyre_load_ratio"]
+
+
+def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(designed):
+    car = bgjax.example_quarter_car()
+    limits = {"working_space_rms": 0.015, "tyre_load_ratio": 0.2}  # the latter out of reach
+    front = pareto_front(
+        car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits, weights=[0.0, 1.0], steps=200
+    )
+    assert not front.satisfied.any()
+    assert front.infeasible == ("tyre_load_ratio",)
+    single = design(car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits, steps=200)
+    assert set(front.best_achievable) == set(single.best_achievable)
+    for key, best in front.best_achievable.items():  # the same analysis as design's
+        np.testing.assert_allclose(best["best"], single.best_achievable[key]["best"], rtol=1e-9)
+    # No front member does better on the infeasible limit than its best achievable value.
+    best = front.best_achievable["tyre_load_ratio"]["best"]
+    assert np.all(front.worst["tyre_load_ratio"] >= best * (1 - 1e-6))
+    assert "infeasible: tyre_load_ratio" in front.format_table()
+    assert front.record()["best_achievable"]["tyre_load_ratio"]["achievable"] is False
+    unanalysed = pareto_front(car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits,
+                              weights=[0.0, 1.0], steps=200, best_achievable=False)  # fmt: skip
+    assert unanalysed.best_achievable is None and unanalysed.infeasible == ()
+    assert "best achievable" not in unanalysed.format_table()
 
 
 def test_roads_of_other_classes_reuse_the_compiled_design(designed):

@@ -301,6 +301,7 @@ def pareto_front(
     road_labels: Sequence[str] | None = None,
     simulate_options: Mapping | None = None,
     physical_limits: Mapping | None = None,
+    best_achievable: bool = True,
 ) -> ParetoResult:
     """The comfort / road-holding Pareto front: one design per weight, all optimised at once
     (the optimiser step is `vmap`ped over the weights: one loop, and one compilation unless an
@@ -310,7 +311,9 @@ def pareto_front(
     convex part of the front. As `w` grows, road holding improves and comfort worsens.
 
     **Arguments:** as [`design`][], with `weights`: road-holding weights `w` in `[0, 1]`,
-    shape `(n,)`. `progress` callables receive per-design arrays.
+    shape `(n,)`. `progress` callables receive per-design arrays. `best_achievable`: when a
+    design of the front ends with a limit violated, find each limit's best achievable value
+    as [`design`][] does (one more optimisation, every limit at once).
 
     **Returns:** a [`ParetoResult`][].
     """
@@ -338,9 +341,7 @@ def pareto_front(
         physical_limits,
     )
     pairs = np.stack([1.0 - w, w], axis=1)
-    out = _optimise(
-        problem,
-        np.stack([design_row(problem, *pair) for pair in pairs]),
+    options = dict(
         method=method,
         optimiser=optimiser,
         steps=steps,
@@ -349,14 +350,21 @@ def pareto_front(
         max_penalty=max_penalty,
         multiplier_every=multiplier_every,
         guard=guard,
-        progress=progress,
     )
+    rows = np.stack([design_row(problem, *pair) for pair in pairs])
+    out = _optimise(problem, rows, progress=progress, **options)
     start, final = out["start"], out["final"]
     comfort = np.asarray(out["final_summary"]["comfort"])
     road = np.asarray(out["final_summary"]["road_holding"])
     summaries = [
         _constraint_summary(problem, start, final, i, constraint_tolerance) for i in range(w.size)
     ]
+    satisfied = np.array([all(c["satisfied"] for c in s.values()) for s in summaries])
+    feasibility = None
+    if not satisfied.all() and best_achievable:
+        feasibility = _best_achievable(
+            problem, list(summaries[0]), constraint_tolerance, progress=None, **options
+        )
     return ParetoResult(
         weights=w,
         comfort=comfort,
@@ -365,7 +373,7 @@ def pareto_front(
         parameters=out["physical"],
         labels=problem.space.labels,
         vehicles=[problem.space.apply(vehicle, jnp.asarray(p)) for p in out["physical"]],
-        satisfied=np.array([all(c["satisfied"] for c in s.values()) for s in summaries]),
+        satisfied=satisfied,
         worst={k: np.array([s[k]["worst"] for s in summaries]) for k in summaries[0]},
         limits={k: s["limit"] for k, s in summaries[0].items()},
         history=out["history"],
@@ -374,4 +382,5 @@ def pareto_front(
         start_road_holding=out["road_ref"],
         n_steps=out["n_steps"],
         n_traces=out["n_traces"],
+        best_achievable=feasibility,
     )

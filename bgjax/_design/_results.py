@@ -76,9 +76,7 @@ class DesignResult:
     @property
     def infeasible(self) -> tuple[str, ...]:
         """The limits that no setting the optimiser found meets (each minimised alone)."""
-        if self.best_achievable is None:
-            return ()
-        return tuple(k for k, v in self.best_achievable.items() if not v["achievable"])
+        return _infeasible(self.best_achievable)
 
     def table(self) -> list[dict]:
         """Rows `parameter, start, optimised, change_percent, unit`."""
@@ -136,27 +134,7 @@ class DesignResult:
                 ]
             )
         lines += [""] + _text_table(["metric", "start", "optimised", "limit"], metric_rows)
-        if self.best_achievable is not None:
-            rows = [
-                [key, f"{v['best']:.5g}", _bound(v["limit"]),
-                 "yes" if v["achievable"] else "NO: infeasible"]
-                for key, v in self.best_achievable.items()
-            ]  # fmt: skip
-            lines += [
-                "",
-                "Limits not all met. Each limit minimised alone (under the other physical limits):",
-            ]
-            lines += _text_table(["limit", "best achievable", "limit", "can be met"], rows)
-            if self.infeasible:
-                lines.append(
-                    f"infeasible: {', '.join(self.infeasible)} (no setting of the free "
-                    "parameters found meets it); loosen it, free more parameters, or "
-                    "leave out the roads and speeds that exceed it"
-                )
-            else:
-                lines.append(
-                    "each limit can be met alone but not all together (or more steps are needed)"
-                )
+        lines += _feasibility_lines(self.best_achievable)
         return "\n".join(lines)
 
     def record(self) -> dict:
@@ -206,6 +184,9 @@ class ParetoResult:
       name → its value (a `[lo, hi]` range for the bounce frequency).
     - `history`: name → `(n_steps, n)`, as [`DesignResult`][]'s.
     - `start_comfort`, `start_road_holding`: of the common start design.
+    - `best_achievable`: `None` when every design of the front meets every limit; else, as
+      [`DesignResult`][]'s, per limit its best worst value when minimised alone;
+      `infeasible`: the limits no setting meets.
     """
 
     weights: np.ndarray
@@ -224,6 +205,12 @@ class ParetoResult:
     start_road_holding: float
     n_steps: int
     n_traces: int = 1
+    best_achievable: dict[str, dict] | None = None
+
+    @property
+    def infeasible(self) -> tuple[str, ...]:
+        """The limits that no setting the optimiser found meets (each minimised alone)."""
+        return _infeasible(self.best_achievable)
 
     def table(self) -> list[dict]:
         """One row per weight: `road_holding_weight, comfort, road_holding, satisfied`, the
@@ -252,11 +239,12 @@ class ParetoResult:
             + [f"{r[n]:.5g}" for n in self.labels]
             for r in self.table()
         ]
-        return "\n".join(_text_table(head, rows))
+        return "\n".join(_text_table(head, rows) + _feasibility_lines(self.best_achievable))
 
     def record(self) -> dict:
         return {
             "rows": self.table(),
+            "best_achievable": self.best_achievable,
             "labels": list(self.labels),
             "start": self.start.tolist(),
             "start_comfort": self.start_comfort,
@@ -266,6 +254,38 @@ class ParetoResult:
             "n_steps": self.n_steps,
             "history": {k: v.tolist() for k, v in self.history.items()},
         }
+
+
+def _infeasible(best_achievable: dict[str, dict] | None) -> tuple[str, ...]:
+    if best_achievable is None:
+        return ()
+    return tuple(k for k, v in best_achievable.items() if not v["achievable"])
+
+
+def _feasibility_lines(best_achievable: dict[str, dict] | None) -> list[str]:
+    """The report's best-achievable table and verdict (nothing when every limit was met)."""
+    if best_achievable is None:
+        return []
+    rows = [
+        [key, f"{v['best']:.5g}", _bound(v["limit"]),
+         "yes" if v["achievable"] else "NO: infeasible"]
+        for key, v in best_achievable.items()
+    ]  # fmt: skip
+    lines = [
+        "",
+        "Limits not all met. Each limit minimised alone (under the other physical limits):",
+    ]
+    lines += _text_table(["limit", "best achievable", "limit", "can be met"], rows)
+    infeasible = _infeasible(best_achievable)
+    if infeasible:
+        lines.append(
+            f"infeasible: {', '.join(infeasible)} (no setting of the free "
+            "parameters found meets it); loosen it, free more parameters, or "
+            "leave out the roads and speeds that exceed it"
+        )
+    else:
+        lines.append("each limit can be met alone but not all together (or more steps are needed)")
+    return lines
 
 
 def _bound(limit) -> str:
