@@ -39,6 +39,18 @@ def designed():
     return design(car, _roads("B", "C"), SPEEDS, free=FREE, limits=LIMITS, steps=200)
 
 
+# A tyre-load ratio of 0.2 on class C at 30 m/s is out of reach of any spring and damper.
+INFEASIBLE = {"working_space_rms": 0.015, "tyre_load_ratio": 0.2}
+
+
+@pytest.fixture(scope="module")
+def infeasible(designed):
+    """The design of `designed`'s problem structure with an out-of-reach limit (the same
+    compiled step)."""
+    car = bgjax.example_quarter_car()
+    return design(car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE, steps=200)
+
+
 def test_spectral_objective_agrees_with_long_time_domain_runs_and_the_design_improves(designed):
     car = bgjax.example_quarter_car()
     spectral = DesignProblem(car, _roads("C"), [20.0], free=FREE)
@@ -112,12 +124,8 @@ def test_physical_limits_are_active_constraints_not_clipping(designed):
                       physical_limits={"body_bounce_frequency": (2.0, 1.0)})  # fmt: skip
 
 
-def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(designed):
-    car = bgjax.example_quarter_car()
-    # A tyre-load ratio of 0.2 on class C at 30 m/s is out of reach of any spring and damper
-    # (the same problem structure as `designed`: the same compiled step).
-    limits = {"working_space_rms": 0.015, "tyre_load_ratio": 0.2}
-    result = design(car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits, steps=200)
+def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(infeasible):
+    car, result = bgjax.example_quarter_car(), infeasible
     assert not result.satisfied
     assert result.infeasible == ("tyre_load_ratio",)
     best = result.best_achievable["tyre_load_ratio"]
@@ -146,15 +154,14 @@ def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(designed
     assert result.record()["infeasible"] == ["tyre_load_ratio"]
 
 
-def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(designed):
+def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(infeasible):
     car = bgjax.example_quarter_car()
-    limits = {"working_space_rms": 0.015, "tyre_load_ratio": 0.2}  # the latter out of reach
     front = pareto_front(
-        car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits, weights=[0.0, 1.0], steps=200
+        car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE, weights=[0.0, 1.0], steps=200
     )
     assert not front.satisfied.any()
     assert front.infeasible == ("tyre_load_ratio",)
-    single = design(car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits, steps=200)
+    single = infeasible
     assert set(front.best_achievable) == set(single.best_achievable)
     for key, best in front.best_achievable.items():  # the same analysis as design's
         np.testing.assert_allclose(best["best"], single.best_achievable[key]["best"], rtol=1e-9)
@@ -163,7 +170,7 @@ def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(
     assert np.all(front.worst["tyre_load_ratio"] >= best * (1 - 1e-6))
     assert "infeasible: tyre_load_ratio" in front.format_table()
     assert front.record()["best_achievable"]["tyre_load_ratio"]["achievable"] is False
-    unanalysed = pareto_front(car, _roads("B", "C"), SPEEDS, free=FREE, limits=limits,
+    unanalysed = pareto_front(car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE,
                               weights=[0.0, 1.0], steps=200, best_achievable=False)  # fmt: skip
     assert unanalysed.best_achievable is None and unanalysed.infeasible == ()
     assert "best achievable" not in unanalysed.format_table()
