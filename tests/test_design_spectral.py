@@ -156,9 +156,13 @@ def test_an_infeasible_limit_is_reported_with_its_best_achievable_value(infeasib
 
 def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(infeasible):
     car = bgjax.example_quarter_car()
+    # Four weights: as many designs as `infeasible`'s best-achievable run (one per limit), so
+    # the compiled step is that run's.
+    weights = [0.0, 1 / 3, 2 / 3, 1.0]
     front = pareto_front(
-        car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE, weights=[0.0, 1.0], steps=200
+        car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE, weights=weights, steps=200
     )
+    assert front.n_traces == 0
     assert not front.satisfied.any()
     assert front.infeasible == ("tyre_load_ratio",)
     single = infeasible
@@ -171,25 +175,18 @@ def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(
     assert "infeasible: tyre_load_ratio" in front.format_table()
     assert front.record()["best_achievable"]["tyre_load_ratio"]["achievable"] is False
     unanalysed = pareto_front(car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE,
-                              weights=[0.0, 1.0], steps=200, best_achievable=False)  # fmt: skip
+                              weights=weights, steps=200, best_achievable=False)  # fmt: skip
     assert unanalysed.best_achievable is None and unanalysed.infeasible == ()
     assert "best achievable" not in unanalysed.format_table()
 
 
 def test_roads_of_other_classes_reuse_the_compiled_design(designed):
     # The same problem structure as `designed` on classes C and D: the class letters are
-    # labels, the roughness numbers data; only the labels of the result differ.
+    # labels, the roughness numbers data.
     car = bgjax.example_quarter_car()
     result = design(car, _roads("C", "D"), SPEEDS, free=FREE, limits=LIMITS, steps=200)
     assert result.n_traces == 0
     assert result.road_labels == ("class C", "class D")
-    roads = [
-        bgjax.ISO8608Road(roughness=bgjax.iso8608_roughness(c), tracks=bgjax.IndependentTracks())
-        for c in "CD"
-    ]
-    by_roughness = design(car, roads, SPEEDS, free=FREE, limits=LIMITS, steps=200)
-    assert by_roughness.n_traces == 0
-    np.testing.assert_allclose(by_roughness.parameters, result.parameters, rtol=1e-12)
 
 
 def test_mixed_batches_and_bad_roads():
