@@ -86,7 +86,9 @@ def main(
         print(result.format_table(), flush=True)
     print(f"[design_demo] Pareto front over {weights.size} weights (one batched run)", flush=True)
     with quick_compilation(quick):
-        front = pareto_front(car, roads, speeds, weights=weights, progress=not quick, **common)
+        # quick: no best-achievable analysis (a second compilation)
+        front = pareto_front(car, roads, speeds, weights=weights, progress=not quick,
+                             best_achievable=not quick, **common)  # fmt: skip
     print(front.format_table(), flush=True)
     folder = write_design_report(
         out,
