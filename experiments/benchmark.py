@@ -557,6 +557,16 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
     progress("sweep and the floor, timed in turn")
     pair = paired_speedup(lambda: _block(floor()), lambda: streaming().success,
                           pairs=config.sweep_rounds, inner=1)  # fmt: skip
+    # The floor above gets each member's step matrix and initial state precomputed, which the
+    # sweep computes in its own time: the same comparison with that setup timed too.
+    z_start = jnp.asarray(member_z[:, 0])
+
+    def floor_with_setup():
+        steps_, x0_, _ = member_setup(member_params, z_start)
+        return _block(floor_jit(steps_, inputs, x0_, 4))
+
+    with_setup = paired_speedup(floor_with_setup, lambda: streaming().success,
+                                pairs=config.sweep_rounds, inner=1)  # fmt: skip
 
     trajectory_s = trajectory_first = versus_trajectory = None
     if config.sweep_trajectory:
@@ -586,6 +596,10 @@ def sweep_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] 
         "ratio_min": pair["ratio_min"],
         "ratio_max": pair["ratio_max"],
         "rounds": pair["pairs"],
+        "floor_with_setup_s_per_member": with_setup["fast_s"] / n,
+        "ratio_with_setup": with_setup["speedup"],
+        "ratio_with_setup_min": with_setup["ratio_min"],
+        "ratio_with_setup_max": with_setup["ratio_max"],
         "trajectory_s_per_member": None if trajectory_s is None else trajectory_s / n,
         "trajectory_first_call_s": trajectory_first,
         "all_succeeded": bool(result.success.all()),
@@ -980,7 +994,11 @@ def markdown_table(results: dict) -> str:
         f"{_fmt(1e3 * sw['streaming_s_per_member'])} ms per member, the plain batched "
         f"recursion (the floor) {_fmt(1e3 * sw['floor_s_per_member'])} ms: ratio "
         f"{_fmt(sw['ratio'])} (median of {sw['rounds']} alternating rounds; range "
-        f"{_fmt(sw['ratio_min'])}–{_fmt(sw['ratio_max'])}). Trajectory route (simulate, then "
+        f"{_fmt(sw['ratio_min'])}–{_fmt(sw['ratio_max'])}); with the floor's per-member "
+        f"setup (step matrices, initial states) timed too, which the sweep does in its own "
+        f"time: {_fmt(1e3 * sw['floor_with_setup_s_per_member'])} ms, ratio "
+        f"{_fmt(sw['ratio_with_setup'])} (range {_fmt(sw['ratio_with_setup_min'])}–"
+        f"{_fmt(sw['ratio_with_setup_max'])}). Trajectory route (simulate, then "
         f"ride_metrics with the FFT weighting) {trajectory} per member. Metrics, largest "
         f"relative difference: streaming against the trajectory "
         f"route {_fmt(sw['streaming_vs_trajectory'], '.1e')}, against the floor's "
