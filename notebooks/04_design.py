@@ -62,7 +62,7 @@ limits = {"working_space_rms": 0.025}  # [m], on every road and speed
 #
 # Design `i` minimises `(1 − w_i)·a_w/a_w,0 + w_i·τ/τ_0` under the limit. Five weights,
 # optimised together: one compilation, one loop. The `w = 0` design minimises comfort alone:
-# `bgjax.design(car, roads, speeds, free=free, limits=limits, steps=150)` returns the same
+# `bgjax.design(car, roads, speeds, free=free, limits=limits, steps=250)` returns the same
 # design by itself, at the price of compiling its own optimiser step.
 
 # %%
@@ -74,7 +74,7 @@ front = bgjax.pareto_front(
     free=free,
     weights=weights,
     limits=limits,
-    steps=150,
+    steps=250,
     road_labels=road_labels,
 )
 print(front.format_table())
