@@ -66,9 +66,26 @@ def write_atomically(target: Path, content: bytes, overwrite: bool) -> None:
 def _unwritable(target: Path, error: OSError) -> OSError:
     """The error of a folder that cannot be written, naming what was to be written there
     (the system's error names a temporary file the user never asked for)."""
-    return type(error)(
-        error.errno, f"cannot write {target}: {error.strerror or error} (in {target.parent})"
-    )
+    message = f"cannot write {target}: {error.strerror or error} (in {target.parent})"
+    return type(error)(error.errno, message) if error.errno is not None else type(error)(message)
+
+
+def _keep_aside(target: Path) -> str:
+    """A second name for `target`'s current content, beside it: a hard link, or a copy where
+    the file system has none."""
+    fd, aside = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".old")
+    os.close(fd)
+    try:
+        os.unlink(aside)
+        try:
+            os.link(target, aside)
+        except OSError:
+            shutil.copy2(target, aside)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(aside)
+        raise
+    return aside
 
 
 def _refuse(target: Path):
@@ -112,17 +129,9 @@ def write_files_atomically(contents: Mapping[Path, bytes], overwrite: bool) -> N
             os.chmod(temporary, 0o644)  # mkstemp's 0600 is meant for secrets, not data
         for target, temporary in temporaries.items():
             if overwrite:
-                aside = None
-                if target.exists():
-                    fd, aside = tempfile.mkstemp(
-                        dir=target.parent, prefix=f".{target.name}.", suffix=".old"
-                    )
-                    os.close(fd)
-                    try:
-                        os.replace(target, aside)
-                    except BaseException:
-                        os.unlink(aside)
-                        raise
+                # The old file kept under a second name (a hard link, else a copy), then the
+                # new one renamed over it in one step: the target is never missing.
+                aside = _keep_aside(target) if target.exists() else None
                 placed.append((target, aside))
                 os.replace(temporary, target)
                 continue
@@ -137,16 +146,20 @@ def write_files_atomically(contents: Mapping[Path, bytes], overwrite: bool) -> N
                 os.replace(temporary, target)
             placed.append((target, None))
     except BaseException:
-        for target, aside in reversed(placed):  # back as it was
-            if aside is not None:
-                os.replace(aside, target)
-            else:
-                target.unlink(missing_ok=True)
+        for target, aside in reversed(placed):  # back as it was, as far as it goes
+            with contextlib.suppress(OSError):
+                if aside is None:
+                    target.unlink(missing_ok=True)
+                elif target.exists() and os.path.samefile(aside, target):
+                    os.unlink(aside)  # not replaced yet (a rename onto its own link is a no-op)
+                else:
+                    os.replace(aside, target)
         raise
     else:
         for _, aside in placed:
             if aside is not None:
-                os.unlink(aside)
+                with contextlib.suppress(OSError):
+                    os.unlink(aside)
     finally:
         for temporary in temporaries.values():
             if os.path.exists(temporary):

@@ -133,3 +133,40 @@ def test_a_folder_that_cannot_be_written_gives_an_error_naming_the_target(tmp_pa
         with pytest.raises(PermissionError, match="cannot write .*report: Permission denied"):
             with _io.replacing_folder(tmp_path / "report", force=True):
                 pass
+
+
+@pytest.mark.parametrize("name", WRITERS)
+def test_an_overwrite_never_leaves_a_target_missing(tmp_path, name):
+    # A reader (or a crash) at any moment of the save finds the old file or the new one.
+    write = WRITERS[name]
+    written = write(tmp_path, seed=0)
+    written = [written] if isinstance(written, Path) else list(written)
+    seen = []
+
+    def replace(src, dst):
+        seen.append(all(Path(p).exists() for p in written))
+        return _REAL_REPLACE(src, dst)
+
+    with unittest.mock.patch.object(_io.os, "replace", replace):
+        write(tmp_path, seed=1)
+    assert seen and all(seen)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in written)
+
+
+def test_a_disk_failing_on_the_second_file_leaves_both_as_they_were(tmp_path):
+    _save_ride_data(tmp_path, seed=0)
+    before = _snapshot(tmp_path)
+    calls = {"n": 0}
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise OSError("disk full")
+        return real_fsync(fd)
+
+    with unittest.mock.patch.object(_io.os, "fsync", fsync):
+        with pytest.raises(OSError, match="disk full"):
+            _save_ride_data(tmp_path, seed=1)
+    assert _snapshot(tmp_path) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)
