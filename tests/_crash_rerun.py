@@ -18,18 +18,32 @@ import pytest
 _MAX_CRASH_RERUNS = 3
 _crashed: list[str] = []
 _failed: list[str] = []
+_finished: set[str] = set()  # tests that ran to their end (teardown) or crashed
 _rerun: dict[str, object] = {}
 
 
 def pytest_runtest_logreport(report):
+    if report.when in ("teardown", "???"):
+        _finished.add(report.nodeid)
     if report.failed:
         # pytest-xdist reports a crashed worker's test with `when="???"`.
         (_crashed if report.when == "???" else _failed).append(report.nodeid)
 
 
+def pytest_collectreport(report):
+    if report.failed:  # a file that does not import: an ordinary failure
+        _failed.append(report.nodeid)
+
+
 def pytest_sessionfinish(session, exitstatus):
     if hasattr(session.config, "workerinput") or not _crashed or _failed:
         return  # a worker, no crash, or an ordinary failure beside it
+    # Only a run that went to its end with failed tests: an interrupted one (Ctrl-C, xdist's
+    # "maximum crashed workers reached") has tests that never ran, and keeps its status.
+    if exitstatus != pytest.ExitCode.TESTS_FAILED or session.shouldstop or session.shouldfail:
+        return
+    if len(_finished) < session.testscollected:  # xdist stopped after a crash: tests never ran
+        return
     if len(_crashed) > _MAX_CRASH_RERUNS:
         return
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"]

@@ -21,6 +21,7 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 # A test whose worker crashed runs once more alone (tests/_crash_rerun.py).
 from _crash_rerun import (  # noqa: E402, F401 (hooks: pytest finds them by name)
+    pytest_collectreport,
     pytest_runtest_logreport,
     pytest_sessionfinish,
     pytest_terminal_summary,

@@ -14,7 +14,9 @@ pytest.importorskip("xdist", reason="the crash rerun is about pytest-xdist's wor
 CONFTEST = f"""
 import sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
-from _crash_rerun import pytest_runtest_logreport, pytest_sessionfinish, pytest_terminal_summary
+from _crash_rerun import (
+    pytest_collectreport, pytest_runtest_logreport, pytest_sessionfinish, pytest_terminal_summary
+)
 """
 
 # Aborts (SIGABRT, as a crash in native code would) while the marker file is absent.
@@ -44,12 +46,13 @@ def test_passes():
 """
 
 
-def _suite(tmp_path, **files):
+def _suite(tmp_path, *options, **files):
     (tmp_path / "conftest.py").write_text(CONFTEST)
     for name, text in files.items():
         (tmp_path / f"test_{name}.py").write_text(text)
     return subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-n", "1", "-p", "no:cacheprovider", str(tmp_path)],
+        [sys.executable, "-m", "pytest", "-q", "-n", "1", "-p", "no:cacheprovider", *options,
+         str(tmp_path)],
         cwd=tmp_path, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
 
@@ -70,4 +73,18 @@ def test_a_crash_that_repeats_fails_the_suite(tmp_path):
 def test_an_ordinary_failure_beside_a_crash_reruns_nothing(tmp_path):
     run = _suite(tmp_path, crashes_once=CRASHES_ONCE, fails=FAILS)
     assert run.returncode == 1, run.stdout + run.stderr
+    assert "run again alone" not in run.stdout
+
+
+def test_a_run_stopped_by_a_crash_keeps_its_failing_status(tmp_path):
+    # xdist stops at the first crash here: the other file's failures never run.
+    run = _suite(tmp_path, "--max-worker-restart=0", crashes_once=CRASHES_ONCE, fails=FAILS)
+    assert run.returncode != 0, run.stdout + run.stderr
+    assert "run again alone" not in run.stdout
+
+
+def test_a_file_that_does_not_import_beside_a_crash_reruns_nothing(tmp_path):
+    run = _suite(tmp_path, "--continue-on-collection-errors", crashes_once=CRASHES_ONCE,
+                 broken="import a_module_that_does_not_exist\n")  # fmt: skip
+    assert run.returncode != 0, run.stdout + run.stderr
     assert "run again alone" not in run.stdout
