@@ -174,6 +174,7 @@ def test_a_pareto_front_that_violates_a_limit_reports_its_best_achievable_value(
     assert np.all(front.worst["tyre_load_ratio"] >= best * (1 - 1e-6))
     assert "infeasible: tyre_load_ratio" in front.format_table()
     assert front.record()["best_achievable"]["tyre_load_ratio"]["achievable"] is False
+    assert front.record()["infeasible"] == ["tyre_load_ratio"]
     unanalysed = pareto_front(car, _roads("B", "C"), SPEEDS, free=FREE, limits=INFEASIBLE,
                               weights=weights, steps=200, best_achievable=False)  # fmt: skip
     assert unanalysed.best_achievable is None and unanalysed.infeasible == ()

@@ -245,6 +245,7 @@ class ParetoResult:
         return {
             "rows": self.table(),
             "best_achievable": self.best_achievable,
+            "infeasible": list(self.infeasible),
             "labels": list(self.labels),
             "start": self.start.tolist(),
             "start_comfort": self.start_comfort,
