@@ -97,8 +97,9 @@ def write_files_atomically(contents: Mapping[Path, bytes], overwrite: bool) -> N
     every file as it was, so a data file and its sidecar never mix two saves.
 
     Each content goes to a temporary file beside its target first (written and synced); only
-    then are the targets replaced, in order, each existing one moved aside under a fresh name
-    and put back if a later step fails, and removed when all are in place.
+    then are the targets replaced, in order, each in one rename (so a target is never
+    missing), its old content kept under a second name (a hard link, else a copy), put back
+    if a later step fails and removed when all are in place.
 
     **Arguments:**
 

@@ -435,7 +435,9 @@ def _with_values(s, labels, values):
     return eqx.tree_at(where, s, leaves) if names else s
 
 
-def _expand_free(s, free: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def _expand_free(
+    s, free: Sequence[str]
+) -> tuple[tuple[str, ...], tuple[type[AbstractTransform], ...]]:
     cls = type(s)
     known = _free_names(cls)
     if isinstance(free, str) or not isinstance(free, Sequence) or not free:

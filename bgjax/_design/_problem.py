@@ -198,8 +198,7 @@ class DesignProblem(eqx.Module):
             if key in options:
                 raise ValueError(f"simulate_options may not set {key!r}: design chooses it")
         self.simulate_options = options
-        # Abstractly: an eager linear_model() would dispatch (and compile) op by op.
-        names = eqx.filter_eval_shape(lambda v: v.linear_model(), vehicle).output_names
+        names = vehicle.output_names  # abstractly (AbstractLinearVehicle): no compile
         body = "heave_acceleration" if "heave_acceleration" in names else "sprung_acceleration"
         self.channels = (body,) + tuple(
             n for n in names if n.startswith(("suspension_deflection", "tyre_load"))
