@@ -540,7 +540,8 @@ def test_kinematic_matrix_columns_of_chosen_inputs_are_those_of_the_whole_matrix
     state = axle.solve_position(jnp.array([0.25, 0.45]), jnp.zeros(2), 0.02)
     whole = axle.kinematic_matrix(state)
     part = axle.kinematic_matrix(state, inputs=("v_Gz", "v_Ly"))
-    np.testing.assert_array_equal(part, whole[:, [4, 0]])
+    # Two products of different shapes: equal to rounding, not bit for bit on every CPU.
+    np.testing.assert_allclose(part, whole[:, [4, 0]], rtol=1e-13, atol=1e-15)
     dw = bgjax.DoubleWishbone(r1=0.25, r2=0.2, r4=0.4, r5=0.3, r7=0.1, r8=0.304, rho4=-1.736)
     pose = dw.solve_position(jnp.array([0.05, 0.3]), jnp.array([0.25, 0.45]), jnp.zeros(2), 0.02)
     whole = dw.kinematic_matrix(pose)
