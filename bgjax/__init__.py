@@ -122,6 +122,11 @@ from ._models import (
     static_tyre_loads as static_tyre_loads,
     vehicle_to_json as vehicle_to_json,
 )
+from ._programs import (
+    enable_program_store as enable_program_store,
+    program_store as program_store,
+    stored_jit as stored_jit,
+)
 from ._results import RESULTS as RESULTS
 from ._roads import (
     ISO8608_ROUGHNESS as ISO8608_ROUGHNESS,

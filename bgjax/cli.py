@@ -7,6 +7,8 @@ import sys
 
 import numpy as np
 
+import bgjax
+
 
 class _UsageError(Exception):
     """A mistake in the command line or in a file it names, found by the command itself."""
@@ -39,15 +41,11 @@ def kinematics(args: argparse.Namespace) -> int:
         return _geometry_command(args)
     if args.vehicle is not None:
         raise _UsageError("--vehicle goes with --curves or --design")
-    import jax
-
-    import bgjax
-
     axle = bgjax.SwingAxle(r1=0.25, r2=0.20, r4=0.40)
     dw = bgjax.DoubleWishbone(r1=0.25, r2=0.20, r4=0.40, r5=0.30, r7=0.10, r8=0.30414, rho4=-1.7359)
     # Both mechanisms in one compiled program: eagerly, each small operation would be a
     # program of its own (compiled, and looked up in the cache, one by one).
-    (st, a_sa, err_sa), (st_dw, a_dw, err_dw) = jax.jit(_kinematic_checks)(axle, dw)
+    (st, a_sa, err_sa), (st_dw, a_dw, err_dw) = _kinematic_checks(axle, dw)
     err_sa, err_dw = float(err_sa), float(err_dw)
     print(
         "Swing axle (r1 = 0.25, r2 = 0.20, r4 = 0.40 m), L = (0.25, 0.45), E = (0, 0), G_z = 0.02 m"
@@ -75,6 +73,7 @@ def kinematics(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+@bgjax.stored_jit
 def _kinematic_checks(axle, dw):
     """Per mechanism `(pose, A_m, max |A_m − jacfwd(position kinematics)|)` at the default
     poses of `bgjax kinematics`."""
@@ -912,6 +911,10 @@ def configure_process(cache_dir: str | None = None) -> str | None:
     # Cache every program: the command line compiles many small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    # ... and the traced programs themselves: a second run neither traces nor lowers them.
+    import bgjax
+
+    bgjax.enable_program_store(cache)
     return cache
 
 

@@ -10,7 +10,7 @@ ROOT = Path(bgjax.__file__).resolve().parent
 
 # Bottom to top. A unit is a subpackage (`_models`) or a top-level module (`_parameters`).
 LAYERS = [
-    {"_types", "_io", "_results"},
+    {"_types", "_io", "_results", "_programs"},
     {"_kinematics"},
     {"_junction"},
     {"_models"},

@@ -38,6 +38,7 @@ import optimistix as optx
 
 from .._models import AbstractVehicle, LinearRideModel, NonlinearHalfCar
 from .._parameters import ParameterSpace
+from .._programs import stored_eval_shape, stored_jit
 from .._results import RESULTS, from_optimistix
 from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
@@ -614,11 +615,15 @@ def _fit_without_road(
     return FitResult(**fields, state_names=_state_names(model))
 
 
+def _linear_model(model):
+    return model.linear_model()
+
+
 def _state_names(model) -> tuple[str, ...]:
     if isinstance(model, NonlinearHalfCar):
         coordinates = model.coordinates
     else:
-        coordinates = eqx.filter_eval_shape(lambda m: m.linear_model(), model).coordinates
+        coordinates = stored_eval_shape(_linear_model, model).coordinates
     return tuple(coordinates) + tuple(f"{q}_dot" for q in coordinates)
 
 
@@ -755,7 +760,7 @@ def _error_message(error: Exception) -> str:
     return lines[0] if lines else type(error).__name__
 
 
-@eqx.filter_jit
+@stored_jit
 def _solve_starts(solver, problem: FitProblem, theta_starts, max_steps):
     """Every start solved at once (`vmap`): the final loss of each."""
     fn = _objective(solver, problem)
@@ -777,19 +782,19 @@ _OPTIONS, _TAGS = {}, frozenset()
 
 # The parameter transforms, compiled: run eagerly, each of their operations would compile on
 # its own on first use (a few dozen small compilations per fit).
-@eqx.filter_jit
+@stored_jit
 def _to_theta(space: ParameterSpace, p):
     return space.to_theta(p)
 
 
-@eqx.filter_jit
+@stored_jit
 def _physical(space: ParameterSpace, theta):
     """`(p(θ), dp/dθ)`: each parameter's transform acts on it alone, so one JVP along ones
     gives the (diagonal) Jacobian."""
     return jax.jvp(space.to_physical, (theta,), (jnp.ones_like(theta),))
 
 
-@eqx.filter_jit
+@stored_jit
 def _apply(space: ParameterSpace, model, p):
     return space.apply(model, p)
 
@@ -798,12 +803,36 @@ def _structs(fn, theta):
     return jax.eval_shape(lambda: fn(theta, None))
 
 
-@eqx.filter_jit
-def _init(solver, problem: FitProblem, theta):
+def _init_state(solver, problem: FitProblem, theta):
     """The solver's state at θ."""
     fn = _objective(solver, problem)
     f_struct, aux_struct = _structs(fn, theta)
     return solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
+
+
+# Between iterations the solver state travels as its arrays alone. Its static part holds a
+# traced function (the Jacobian operator's jaxpr, which optimistix keeps from `init` through
+# every step), which no file can hold: each compiled step rebuilds it from the same abstract
+# `init`, so every iteration's program can be kept between processes.
+def _state_arrays(state) -> list:
+    # Strongly typed: the first step's state comes from `_init`, later ones from `_step`, and
+    # a weak type on one route only would compile the step twice.
+    return [jnp.asarray(x, dtype=x.dtype) for x in jax.tree.leaves(eqx.filter(state, eqx.is_array))]
+
+
+def _state(solver, problem: FitProblem, theta, arrays):
+    """The solver state whose arrays are `arrays` (from `_state_arrays`)."""
+    template = eqx.filter_eval_shape(_init_state, solver, problem, theta)
+    dynamic, static = eqx.partition(template, lambda x: isinstance(x, jax.ShapeDtypeStruct))
+    return eqx.combine(jax.tree.unflatten(jax.tree.structure(dynamic), arrays), static)
+
+
+@stored_jit
+def _init(solver, problem: FitProblem, theta):
+    """`(θ, the arrays of the solver's state at θ)`. θ comes out of the same program as the
+    state, so that the first step's arguments are placed as every later step's are (an
+    uncommitted θ beside committed state arrays would compile the step once more)."""
+    return theta, _state_arrays(_init_state(solver, problem, theta))
 
 
 def _loss_of(theta, state, problem):
@@ -817,18 +846,20 @@ def _loss_of(theta, state, problem):
     return minimiser_loss(theta, problem)
 
 
-@eqx.filter_jit
-def _step(solver, problem: FitProblem, theta, state):
+@stored_jit
+def _step(solver, problem: FitProblem, theta, state_arrays):
     fn = _objective(solver, problem)
+    state = _state(solver, problem, theta, state_arrays)
     theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
     done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
     ok = result == optx.RESULTS.successful
-    return theta, state, done, result, ok, _loss_of(theta, state, problem)
+    return theta, _state_arrays(state), done, result, ok, _loss_of(theta, state, problem)
 
 
-@eqx.filter_jit
-def _finish(solver, problem: FitProblem, theta, state, result):
+@stored_jit
+def _finish(solver, problem: FitProblem, theta, state_arrays, result):
     fn = _objective(solver, problem)
+    state = _state(solver, problem, theta, state_arrays)
     return solver.postprocess(fn, theta, None, None, _OPTIONS, state, _TAGS, result)[0]
 
 
@@ -843,7 +874,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     first = evaluate_concrete(problem, theta, True)
     if not bool(first.success):
         raise ValueError(start_failure(theta))
-    state = _init(solver, problem, theta)
+    theta, state = _init(solver, problem, theta)
     history = [0.5 * float(np.sum(np.asarray(first.residuals) ** 2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     code = RESULTS.max_steps_reached

@@ -27,6 +27,7 @@ import numpy as np
 
 from .._models import NonlinearHalfCar
 from .._parameters import ParameterSpace
+from .._programs import stored_jit
 from .._simulate import linear_model_of, simulate
 from .._simulate._nonlinear import simulate_nonlinear
 
@@ -315,7 +316,7 @@ class Evaluation(eqx.Module):
     state_ranks: tuple | None = None
 
 
-@eqx.filter_jit
+@stored_jit
 def evaluate(problem: FitProblem, theta, with_jacobian: bool) -> Evaluation:
     """The one compiled function that holds the simulation in a least-squares fit: the
     projected residual at θ, and with `with_jacobian` its Jacobian by forward mode."""

@@ -3,12 +3,15 @@
 
 import abc
 
-import equinox as eqx
-
+from .._programs import stored_eval_shape, stored_jit
 from ._base import AbstractVehicle
 from ._linear import LinearRideModel
 
 __all__ = ["AbstractLinearVehicle"]
+
+
+def _linear_model(vehicle) -> LinearRideModel:
+    return vehicle.linear_model()
 
 
 class AbstractLinearVehicle(AbstractVehicle):
@@ -21,23 +24,23 @@ class AbstractLinearVehicle(AbstractVehicle):
     def linear_model(self) -> LinearRideModel:
         """The vehicle's junction structure with its fields attached."""
 
-    @eqx.filter_jit
+    @stored_jit
     def mbk(self):
         """`(M, B, K)` of `M q̈ + B q̇ + K q = E F + K̄_p z0 + B̄_p ż0` (seed 4.53–4.57)."""
         return self.linear_model().mbk()
 
-    @eqx.filter_jit
+    @stored_jit
     def input_matrices(self):
         """`(E, K̄_p, B̄_p)`; see [`bgjax.LinearRideModel.input_matrices`][]."""
         return self.linear_model().input_matrices()
 
-    @eqx.filter_jit
+    @stored_jit
     def state_space(self):
         """Lagrangian state space `(A, B, C, D)`, `x = [q, q̇]`, `u = [F, z0, ż0]`
         (seed 4.58–4.61)."""
         return self.linear_model().state_space()
 
-    @eqx.filter_jit
+    @stored_jit
     def power_variable_state_space(self):
         """Power-variable state space `(A, B, C, D)`, `x = [p, δ]` (momenta, deflections)."""
         return self.linear_model().power_variable_state_space()
@@ -45,7 +48,7 @@ class AbstractLinearVehicle(AbstractVehicle):
     def _structure(self) -> LinearRideModel:
         # Abstractly: the names are static, and building the model would cost a compilation
         # of its own (the parameters' run-time checks come with the first simulation).
-        return eqx.filter_eval_shape(lambda vehicle: vehicle.linear_model(), self)
+        return stored_eval_shape(_linear_model, self)
 
     @property
     def output_names(self) -> tuple[str, ...]:

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._models import AbstractLinearVehicle, LinearRideModel, NonlinearHalfCar
+from .._programs import stored_jit
 from .._roads import WheelInputs
 from .._types import ArrayLike, as_float
 from ._lti import SimulationResult, simulate_lti
@@ -89,7 +90,7 @@ def simulate(
     )  # fmt: skip
 
 
-@eqx.filter_jit
+@stored_jit
 def _simulate(
     model, road, *, forces, initial_state, outputs, method, scan, solver, rtol, atol,
     max_steps, adjoint, checkpoint_segment, throw,

@@ -1,0 +1,249 @@
+"""Traced programs kept between processes: a second run of the command line traces nothing.
+
+JAX's persistent compilation cache keeps compiled code, but every new process still traces
+and lowers each program in Python before it can look the code up, and for bgjax's models
+that tracing costs more than the lookup. `stored_jit` is `eqx.filter_jit` that, once a
+program store is enabled (`enable_program_store`, which the command line calls), keeps each
+program it traces as a serialised `jax.export.Exported` (StableHLO) beside the compilation
+cache, keyed by everything the trace depended on:
+
+- the function (module and qualified name) and the source of the whole bgjax package, with
+  the versions of JAX and of the libraries traced through, and JAX's precision setting;
+- the arguments' structure and every non-array part of them (pickled: static fields, option
+  values), and each array's shape, dtype and weak type.
+
+A later process with the same key loads the program and calls it: no tracing, no lowering,
+and its compiled code comes from the compilation cache. Anything that cannot be stored (an
+argument that does not pickle, a program holding a host callback, a function with a
+closure, a call under a transformation) runs through `eqx.filter_jit` as before. Off by
+default: a library user's process stores nothing.
+"""
+
+import contextlib
+import functools
+import hashlib
+import os
+import pickle
+import sys
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+
+_store: Path | None = None
+_fingerprint: str | None = None
+
+
+def enable_program_store(folder: str | os.PathLike | None) -> None:
+    """Keep traced programs in `folder` (created when first written); `None` turns it off."""
+    global _store
+    _store = None if folder is None else Path(folder)
+
+
+def program_store() -> Path | None:
+    """The folder programs are kept in, or `None` (the default)."""
+    return _store
+
+
+def _environment_fingerprint() -> str:
+    """What every stored program depends on beyond its own arguments: bgjax's source (any
+    edit invalidates every program), the libraries' versions, the precision and the
+    equinox error mode."""
+    global _fingerprint
+    if _fingerprint is None:
+        digest = hashlib.sha256()
+        root = Path(__file__).resolve().parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+        versions = []
+        for name in ("jax", "jaxlib", "equinox", "lineax", "optimistix", "diffrax", "optax"):
+            module = sys.modules.get(name)
+            versions.append(f"{name}={getattr(module, '__version__', None)}")
+        import equinox._errors as errors
+
+        versions.append(f"EQX_ON_ERROR={getattr(errors, 'EQX_ON_ERROR', None)}")
+        digest.update(";".join(versions).encode())
+        _fingerprint = digest.hexdigest()
+    # Read at each call: a process may switch precision after its first program.
+    return f"{_fingerprint}-x64={jax.config.jax_enable_x64}-{jax.default_backend()}"
+
+
+def _skeleton(tree):
+    """`tree` with each array replaced by its shape, dtype and weak type."""
+
+    def leaf(x):
+        if isinstance(x, jax.core.Tracer):
+            aval = x.aval
+            return jax.ShapeDtypeStruct(aval.shape, aval.dtype, weak_type=aval.weak_type)
+        if eqx.is_array(x):
+            weak = bool(getattr(x, "weak_type", False))
+            return jax.ShapeDtypeStruct(np.shape(x), x.dtype, weak_type=weak)
+        return x
+
+    return jax.tree.map(leaf, tree)
+
+
+def _fill(skeleton, arrays):
+    """Put `arrays`, in order, where `skeleton` holds shapes."""
+    leaves, structure = jax.tree.flatten(skeleton)
+    arrays = iter(arrays)
+    filled = [next(arrays) if isinstance(x, jax.ShapeDtypeStruct) else x for x in leaves]
+    return jax.tree.unflatten(structure, filled)
+
+
+class _Program:
+    """A stored program, loaded: called with the arguments' arrays, returns the output."""
+
+    def __init__(self, exported, out_skeleton):
+        self._call = jax.jit(exported.call)
+        self._out_skeleton = out_skeleton
+
+    def __call__(self, arrays):
+        return _fill(self._out_skeleton, self._call(*arrays))
+
+
+class _StoredJit:
+    def __init__(self, fn: Callable):
+        if getattr(fn, "__closure__", None):
+            raise TypeError(
+                f"stored_jit: {fn.__qualname__} has a closure, whose values no key could name"
+            )
+        self._fn = fn
+        self._jit = eqx.filter_jit(fn)
+        self._name = f"{fn.__module__}.{fn.__qualname__}"
+        self._loaded: dict[str, _Program | None] = {}
+        functools.update_wrapper(self, fn)
+
+    def __get__(self, instance, owner):
+        # As a method: bind the instance as the first argument (it is then part of the key).
+        return self if instance is None else functools.partial(self, instance)
+
+    def __call__(self, *args, **kwargs):
+        if _store is None:
+            return self._jit(*args, **kwargs)
+        arrays = [x for x in jax.tree.leaves((args, kwargs)) if eqx.is_array(x)]
+        if any(isinstance(x, jax.core.Tracer) for x in arrays):
+            return self._jit(*args, **kwargs)  # inside another trace: part of that program
+        try:
+            skeleton = pickle.dumps(_skeleton((args, kwargs)), protocol=5)
+        except Exception:  # an argument that does not pickle: no key can name it
+            return self._jit(*args, **kwargs)
+        key = hashlib.sha256(
+            self._name.encode() + _environment_fingerprint().encode() + skeleton
+        ).hexdigest()
+        if key not in self._loaded:
+            self._loaded[key] = self._load(key)
+            if self._loaded[key] is None and not self._path(key, ".none").exists():
+                self._loaded[key] = self._export(key, args, kwargs)
+        program = self._loaded[key]
+        if program is None:
+            return self._jit(*args, **kwargs)
+        return program(arrays)
+
+    def _path(self, key: str, suffix: str = ".bin") -> Path:
+        return _store / "programs" / f"{self._fn.__name__}-{key[:32]}{suffix}"
+
+    def _load(self, key: str) -> _Program | None:
+        path = self._path(key)
+        try:
+            with open(path, "rb") as f:
+                stored = pickle.load(f)
+            if stored["key"] != key:
+                return None
+            return _Program(jax.export.deserialize(stored["exported"]), stored["out_skeleton"])
+        except FileNotFoundError:
+            return None
+        except Exception:  # a damaged or foreign file: trace again and replace it
+            return None
+
+    def _export(self, key: str, args, kwargs) -> _Program | None:
+        dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
+        leaves, structure = jax.tree.flatten(dynamic)
+        out_skeleton = []
+
+        def flat(*arrays):
+            a, k = eqx.combine(jax.tree.unflatten(structure, arrays), static)
+            out = self._fn(*a, **k)
+            out_skeleton.append(_skeleton(out))
+            return [x for x in jax.tree.leaves(out) if eqx.is_array(x)]
+
+        try:
+            specs = _skeleton(leaves)
+            serialized = jax.export.export(jax.jit(flat))(*specs).serialize()
+            # Called as a later process will call it (its outputs' weak types are those the
+            # serialised form keeps): the first run and the next give the same types.
+            exported = jax.export.deserialize(serialized)
+            data = pickle.dumps(
+                {"key": key, "exported": serialized, "out_skeleton": out_skeleton[0]},
+                protocol=5,
+            )
+        except Exception:  # a host callback, an unserialisable output: not stored
+            # ... and not tried again by later processes (a failed export costs a trace).
+            with contextlib.suppress(OSError):
+                _write(self._path(key, ".none"), b"")
+            return None
+        path = self._path(key)
+        try:
+            _write(path, data)
+        except OSError as error:  # a store that cannot be written costs speed, not results
+            warnings.warn(f"could not store a traced program in {path.parent}: {error}",
+                          stacklevel=3)  # fmt: skip
+        return _Program(exported, out_skeleton[0])
+
+
+_shapes: dict[bytes, object] = {}
+
+
+def stored_eval_shape(fn: Callable, *args):
+    """`eqx.filter_eval_shape(fn, *args)`, remembered: in this process by the arguments'
+    skeleton (tracing a vehicle's model again only to read its static names costs as much as
+    the first time), and in the program store when one is enabled."""
+    if getattr(fn, "__closure__", None):
+        raise TypeError(f"stored_eval_shape: {fn.__qualname__} has a closure")
+    try:
+        name = f"{fn.__module__}.{fn.__qualname__}"
+        skeleton = pickle.dumps((name, jax.config.jax_enable_x64, _skeleton(args)), protocol=5)
+    except Exception:
+        return eqx.filter_eval_shape(fn, *args)
+    if skeleton in _shapes:
+        return _shapes[skeleton]
+    key = hashlib.sha256(_environment_fingerprint().encode() + skeleton).hexdigest()
+    path = None if _store is None else _store / "programs" / f"{fn.__name__}-{key[:32]}.shape"
+    out = None
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                stored = pickle.load(f)
+            out = stored["out"] if stored["key"] == key else None
+        except Exception:  # absent, damaged or foreign: evaluate again
+            out = None
+    if out is None:
+        out = eqx.filter_eval_shape(fn, *args)
+        if path is not None:
+            try:
+                _write(path, pickle.dumps({"key": key, "out": out}, protocol=5))
+            except Exception:  # an output that does not pickle, a store not writable
+                pass
+    if len(_shapes) > 256:  # bounded: a long session of many structures
+        _shapes.clear()
+    _shapes[skeleton] = out
+    return out
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Write `data` to `path` in one rename (a reader never sees half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, delete=False) as f:
+        f.write(data)
+    os.replace(f.name, path)
+
+
+def stored_jit(fn: Callable) -> Callable:
+    """`eqx.filter_jit(fn)`, whose traced programs are kept in the program store when one is
+    enabled. `fn` must be a module-level function or method (no closure)."""
+    return _StoredJit(fn)
