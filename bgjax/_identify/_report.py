@@ -215,6 +215,14 @@ def _write_roads(folder: Path, result) -> None:
                    comments="", fmt="%.10g")  # fmt: skip
 
 
+def _margins(fig, *, left=0.85, right=0.15, bottom=0.5, top=0.45, hspace=0.25, wspace=0.22):
+    """Fixed margins in inches. `tight_layout` measures every tick label of every axes, half
+    the time of a report figure of many axes, for a layout these margins give as well."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        hspace=hspace, wspace=wspace)  # fmt: skip
+
+
 def _plots(folder: Path, result, runs, simulated):
     import matplotlib
 
@@ -236,7 +244,7 @@ def _plots(folder: Path, result, runs, simulated):
         ax.set_title(f"{run.name}: residual spectrum (flat = white noise left)")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
-        fig.tight_layout()
+        _margins(fig, left=0.75, top=0.35)
         fig.savefig(folder / f"{run.name}_residual_spectrum.png", dpi=110)
         plt.close(fig)
 
@@ -253,12 +261,13 @@ def _plots(folder: Path, result, runs, simulated):
     ax.set_xlabel("iteration")
     ax.set_title(f"convergence: {result.reason}", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
+    _margins(fig, left=0.8, top=0.35)
     fig.savefig(folder / "convergence.png", dpi=110)
     plt.close(fig)
 
 
 _Z95 = 1.959963984540054
+_SMALL_TICKS = {"xtick.labelsize": 7, "ytick.labelsize": 7, "axes.grid": True, "grid.alpha": 0.3}
 
 # The readable windows of the channels plot: a record at 200 Hz over 20 s is a solid band at
 # page width; a few seconds show each oscillation.
@@ -281,6 +290,21 @@ def _windows(t: np.ndarray) -> list[tuple[str, int, int]]:
 def _road_plot(folder: Path, name: str, e, plt) -> None:
     """The estimated road under each wheel with its 95 % band, over the whole record and in
     the readable windows."""
+    with plt.rc_context(_SMALL_TICKS):  # as in the channels plot
+        _draw_road(folder, name, e, plt)
+
+
+def _few_ticks(axes) -> None:
+    """At most five ticks per axis: each tick is a handful of artists to make and draw, and
+    a small panel reads as well with five."""
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in axes.flat:
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
+
+
+def _draw_road(folder: Path, name: str, e, plt) -> None:
     t = np.asarray(e.ts)
     windows = _windows(t)
     n = len(e.wheel_names)
@@ -293,8 +317,6 @@ def _road_plot(folder: Path, name: str, e, plt) -> None:
             ax.fill_between(ts, road - band, road + band, color="C0", alpha=0.25, lw=0,
                             label="95 % band")  # fmt: skip
             ax.plot(ts, road, lw=0.8, color="C0", label="estimated road")
-            ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=7)
             if i == 0:
                 ax.set_title(title, fontsize=9)
             if col == 0:
@@ -302,12 +324,13 @@ def _road_plot(folder: Path, name: str, e, plt) -> None:
     axes[0, 0].legend(loc="upper right", fontsize=7)
     for col in range(len(windows)):
         axes[-1, col].set_xlabel("time [s]")
+    _few_ticks(axes)
     fig.suptitle(
         f"{name}: road estimated from the ride data (not measured), relative to its mean; "
         f"ISO 8608 class {e.road_class}",
         fontsize=9,
     )
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    _margins(fig, top=0.6, hspace=0.15)
     fig.savefig(folder / f"road_{name}.png", dpi=100)
     plt.close(fig)
 
@@ -315,6 +338,13 @@ def _road_plot(folder: Path, name: str, e, plt) -> None:
 def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
     """Measured against fitted per channel, each with its residual below it, over the whole
     record and in windows short enough to read."""
+    # The tick style from rcParams, read as each tick is made: set on each of the many axes
+    # afterwards, it restyles every tick once more (a third of the figure's time).
+    with plt.rc_context(_SMALL_TICKS):
+        _draw_channels(folder, run, sim, plt)
+
+
+def _draw_channels(folder: Path, run, sim: np.ndarray, plt) -> None:
     t = np.asarray(run.ts)
     measured = np.asarray(run.measured)
     windows = _windows(t)
@@ -331,9 +361,6 @@ def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
             ax.plot(ts, measured[lo:hi, j], lw=0.6, color="0.35", alpha=0.7, label="measured")
             res.plot(ts, measured[lo:hi, j] - sim[lo:hi, j], lw=0.6, color="C3")
             res.axhline(0.0, color="0.3", lw=0.5)
-            for a in (ax, res):
-                a.grid(alpha=0.3)
-                a.tick_params(labelsize=7)
             if j == 0:
                 ax.set_title(title, fontsize=9)
             if col == 0:
@@ -342,8 +369,9 @@ def _channels_plot(folder: Path, run, sim: np.ndarray, plt) -> None:
     axes[0, 0].legend(loc="upper right", fontsize=7)
     for col in range(len(windows)):
         axes[-1, col].set_xlabel("time [s]")
+    _few_ticks(axes)
     fig.suptitle(f"{run.name}: measured vs fitted model, and the residual")
-    fig.tight_layout(rect=(0, 0, 1, 0.985))
+    _margins(fig, top=0.6, hspace=0.15)
     fig.savefig(folder / f"{run.name}_channels.png", dpi=100)
     plt.close(fig)
 
