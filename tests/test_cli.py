@@ -276,3 +276,24 @@ def test_the_program_caches_its_compiled_programs(tmp_path):
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                          text=True, check=True, timeout=300).stdout.split()  # fmt: skip
     assert out[0] == "None"
+
+
+def test_a_second_run_loads_the_traced_programs_and_prints_the_same(tmp_path):
+    """`bgjax kinematics` twice with one cache: the first run stores its traced program, the
+    second loads it (no file is written again) and prints the same, digit for digit."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, BGJAX_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("EQX_ON_ERROR", None)
+
+    def run():
+        return subprocess.run([sys.executable, "-m", "bgjax", "kinematics"], env=env,
+                              capture_output=True, text=True, check=True, timeout=300)  # fmt: skip
+
+    first = run().stdout
+    programs = tmp_path / "cache" / "programs"
+    stored = {p.name: p.stat().st_mtime_ns for p in programs.glob("*.bin")}
+    assert any(name.startswith("_kinematic_checks-") for name in stored), sorted(stored)
+    assert run().stdout == first
+    assert {p.name: p.stat().st_mtime_ns for p in programs.glob("*.bin")} == stored
