@@ -100,6 +100,26 @@ def test_objective_gradient_matches_central_differences(car, roads):
         np.testing.assert_allclose(float(grad[i]), fd, rtol=1e-5)
 
 
+def test_simulated_roads_stream_and_agree_with_the_trajectory_route(car, roads):
+    """The default design reduces its simulated runs inside the recursion; an option only the
+    trajectory route has (segments) keeps that route. Metrics and the objective's gradient
+    agree to round-off."""
+    streamed = DesignProblem(car, roads, SPEEDS, free=["k_s", "b_s"])
+    trajectory = DesignProblem(car, roads, SPEEDS, free=["k_s", "b_s"],
+                               simulate_options={"checkpoint_segment": 64})  # fmt: skip
+    assert streamed.streaming is not None and trajectory.streaming is None
+    theta = streamed.theta_start + jnp.asarray([0.2, -0.3])
+    (m1, ok1), (m2, ok2) = streamed.batch_metrics(theta), trajectory.batch_metrics(theta)
+    assert np.all(ok1) and np.all(ok2) and set(m1) == set(m2)
+    for name in m1:
+        np.testing.assert_allclose(m1[name], m2[name], rtol=1e-10, err_msg=name)
+    g1, g2 = (
+        jax.jit(jax.grad(lambda t, p=p: p.objective(t, 1.0, 0.5)[0]))(theta)
+        for p in (streamed, trajectory)
+    )
+    np.testing.assert_allclose(g1, g2, rtol=1e-8)
+
+
 def test_active_limit_matches_grid_search(constrained, car, roads):
     result, calls = constrained
     # The optimiser improved comfort, compiled its step once and reported every step.

@@ -10,8 +10,8 @@ and normalised by the start design `p_0` so that the weights are dimensionless. 
 random road given by its spectrum ([`bgjax.ISO8608Road`][]) is evaluated exactly by
 [`bgjax.spectral_ride_metrics`][] (the expectation, with no sampling error and no
 simulation); a road profile (a realisation, a measured road, a road with events) is simulated
-exactly ([`bgjax.simulate`][]) and reduced by [`bgjax.ride_metrics`][]. The batch is one
-`vmap` over roads and speeds.
+exactly and its [`bgjax.ride_metrics`][] reduced inside the recursion, as a sweep streams
+them. The batch is one `vmap` over roads and speeds.
 
 Limits `m ≤ m_max` (suspension working space, tyre-load ratio or any other ride metric) become
 normalised constraints `g = m / m_max − 1 ≤ 0`, one per run and per corner (or, with

@@ -6,8 +6,10 @@ Roads come in two kinds, evaluated by two routes:
   the exact expectations of [`bgjax.spectral_ride_metrics`][] (smooth in the parameters, no
   sampling error, no simulation);
 - a [`bgjax.RoadProfile`][] (one realisation of a random road, a measured road, a road with
-  events such as bumps, potholes or kerbs): simulated ([`bgjax.simulate`][]) and reduced by
-  [`bgjax.ride_metrics`][].
+  events such as bumps, potholes or kerbs): simulated exactly, the metrics of
+  [`bgjax.ride_metrics`][] reduced inside the recursion as [`bgjax.sweep`][] streams them (or,
+  with `simulate_options` only the trajectory route has, [`bgjax.simulate`][] then
+  [`bgjax.ride_metrics`][]).
 
 A batch may hold both; each run's metrics are then the names both routes define (a
 spectrum has no peaks).
@@ -28,6 +30,7 @@ from .._models import AbstractLinearVehicle, FullCar, HalfCar, QuarterCar
 from .._parameters import ParameterSpace
 from .._roads import RoadProfile, wheel_inputs
 from .._simulate import ride_metrics, simulate, stack_profiles
+from .._simulate._streaming import streaming_ride_metrics, streaming_roads, streams_with
 from .._types import Array, Float
 from ._physical import BOUNCE, check_physical_limits, physical_metrics
 
@@ -96,6 +99,10 @@ def _unlabelled(road: ISO8608Road) -> ISO8608Road:
     )
 
 
+# Samples per block of road read at once by the streaming recursion.
+_STREAM_BLOCK = 256
+
+
 class DesignProblem(eqx.Module):
     """A design problem: vehicle, free parameters, batch of roads × speeds and limits.
 
@@ -119,6 +126,8 @@ class DesignProblem(eqx.Module):
     spectra: tuple[ISO8608Road, ...]  # the stationary ones, evaluated spectrally
     speeds: Float[Array, " n_speeds"]
     simulate_options: dict
+    # The simulated roads as the streaming recursion reads them (None: the trajectory route)
+    padded: Array | None
     limit_values: dict[str, Float[Array, ""]]
     physical_values: dict[str, Float[Array, " 2"]]  # (lo, hi); lo 0 for an upper limit
     road_labels: tuple[str, ...] = eqx.field(static=True)
@@ -133,6 +142,8 @@ class DesignProblem(eqx.Module):
     # (physical limit key, the vehicle metric names it constrains)
     physical_limit_metrics: tuple[tuple[str, tuple[str, ...]], ...] = eqx.field(static=True)
     road_order: tuple[tuple[int, int], ...] = eqx.field(static=True)
+    # (tracks, behind, pad, n_times, block) of the streaming recursion, or None
+    streaming: tuple | None = eqx.field(static=True)
 
     def without_labels(self) -> "DesignProblem":
         """The same problem without its names for people (the road labels, the stationary
@@ -198,6 +209,17 @@ class DesignProblem(eqx.Module):
             if key in options:
                 raise ValueError(f"simulate_options may not set {key!r}: design chooses it")
         self.simulate_options = options
+        # The metrics of simulated roads are reduced inside the exact recursion (as a sweep's
+        # are): no trajectory, no FFT; the same numbers to round-off. Options only the
+        # trajectory route has (another solver) keep that route.
+        self.padded, self.streaming = None, None
+        if self.roads is not None:  # the layout and wheelbase checked, on the first road
+            first = jax.tree.map(lambda x: x[0], self.roads)
+            jax.eval_shape(lambda: wheel_inputs(first, speeds[0], layout=self.layout,
+                                                wheelbase=self.wheelbase))  # fmt: skip
+        if self.roads is not None and streams_with(options):
+            roads = streaming_roads(self.roads, self.layout, self.wheelbase, _STREAM_BLOCK)
+            self.padded, self.streaming = roads.padded, tuple(roads[1:])
         names = vehicle.output_names  # abstractly (AbstractLinearVehicle): no compile
         body = "heave_acceleration" if "heave_acceleration" in names else "sprung_acceleration"
         self.channels = (body,) + tuple(
@@ -300,6 +322,14 @@ class DesignProblem(eqx.Module):
             result.success
         )
 
+    def _streamed_metrics(self, vehicle, road: int, spacing, speed):
+        tracks, behind, pad, n_times, block = self.streaming
+        values, success = streaming_ride_metrics(
+            vehicle, self.padded, road, spacing, speed, jnp.asarray(behind, spacing.dtype),
+            tracks=tracks, pad=pad, n_times=n_times, block=block, reverse_mode=True,
+        )  # fmt: skip
+        return {k: jnp.where(success, v, jnp.inf) for k, v in values.items()}, success
+
     def _spectral_metrics(self, vehicle, road: ISO8608Road, speed):
         values = road.ride_metrics(vehicle, speed, wheelbase=self.wheelbase)
         # A faulty member (an unstable trial vehicle) is NaN: mark it inf, as a failed run.
@@ -310,7 +340,13 @@ class DesignProblem(eqx.Module):
         """Per route: `(metrics, success)` of the simulated roads (or `None`), and of each
         spectral road; name → `(n, n_speeds)` / `(n_speeds,)`."""
         simulated = None
-        if self.roads is not None:
+        if self.streaming is not None:
+            per_speed = jax.vmap(self._streamed_metrics, in_axes=(None, None, None, 0))
+            n_roads = self.roads.elevation.shape[0]
+            simulated = jax.vmap(per_speed, in_axes=(None, 0, 0, None))(
+                vehicle, jnp.arange(n_roads), self.roads.spacing, self.speeds
+            )
+        elif self.roads is not None:
             per_speed = jax.vmap(self._run_metrics, in_axes=(None, None, 0))
             simulated = jax.vmap(per_speed, in_axes=(None, 0, None))(
                 vehicle, self.roads, self.speeds

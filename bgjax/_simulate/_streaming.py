@@ -27,16 +27,38 @@ numbers come out of one recursion whose memory is `O(states)` per member:
 """
 
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._metrics._ride import _root
 from .._metrics._weighting import iso2631_weighting
 from .._models import static_tyre_loads
+from .._roads._profile import _LAYOUTS
 from ._simulate import linear_model_of
 
-__all__ = ["padded_roads", "ride_channels", "streaming_ride_metrics"]
+__all__ = [
+    "StreamingRoads",
+    "STREAMING_OPTIONS",
+    "padded_roads",
+    "ride_channels",
+    "streaming_roads",
+    "streaming_ride_metrics",
+    "streams_with",
+]
+
+# `simulate` options the streaming recursion reproduces (it is the exact path).
+STREAMING_OPTIONS = frozenset({"throw", "method", "scan"})
+
+
+def streams_with(options) -> bool:
+    """Whether `simulate` with these options is the recursion the streaming metrics run."""
+    return not (set(options) - STREAMING_OPTIONS) and options.get("method", "auto") in (
+        "auto",
+        "exact",
+    )
 
 
 def ride_channels(names: tuple[str, ...]):
@@ -68,6 +90,31 @@ def padded_roads(elevation, most_behind: float, block: int):
     front = jnp.broadcast_to(rows[:, :, :1], (n_roads, n_tracks, pad))
     back = jnp.broadcast_to(rows[:, :, -1:], (n_roads, n_tracks, block + 3))
     return jnp.concatenate([front, rows, back], axis=2), pad
+
+
+class StreamingRoads(NamedTuple):
+    """What the streaming recursion needs of a batch of roads for one wheel layout: the
+    padded grids (an array) and, static, each wheel's track and distance behind the front
+    axle [m], the padding, the samples per record and the block length."""
+
+    padded: jax.Array
+    tracks: tuple[int, ...]
+    behind: tuple[float, ...]
+    pad: int
+    n_times: int
+    block: int
+
+
+def streaming_roads(roads, layout: str, wheelbase: float | None, block: int) -> StreamingRoads:
+    """[`StreamingRoads`][] of stacked `roads` (a `RoadProfile` of shape `(n_roads, n_points,
+    n_tracks)`) driven with the wheels of `layout`, the rear ones `wheelbase` behind."""
+    wheels = _LAYOUTS[layout]
+    n_tracks = roads.elevation.shape[-1]
+    tracks = tuple(min(track, n_tracks - 1) for _, track, _ in wheels)
+    behind = tuple(b * (0.0 if wheelbase is None else float(wheelbase)) for _, _, b in wheels)
+    most_behind = max(behind) / float(np.min(np.asarray(roads.spacing)))
+    padded, pad = padded_roads(roads.elevation, most_behind, int(block))
+    return StreamingRoads(padded, tracks, behind, pad, roads.elevation.shape[1], int(block))
 
 
 def _elevations(padded, road, samples, whole, fraction, tracks, pad):
@@ -126,18 +173,18 @@ def _expm(a):
     return jax.lax.fori_loop(0, squarings.astype(int), lambda _, x: x @ x, r)
 
 
-def _foh(a, b, h):
-    """[`bgjax.foh_discretisation`][] with `_expm`: `(Φ, Γ₁, Γ₂)`."""
+def _foh(a, b, h, expm=_expm):
+    """[`bgjax.foh_discretisation`][] with `expm`: `(Φ, Γ₁, Γ₂)`."""
     n, m = b.shape
     block = jnp.zeros((n + 2 * m, n + 2 * m), dtype=a.dtype)
     block = block.at[:n, :n].set(a * h)
     block = block.at[:n, n : n + m].set(b * h)
     block = block.at[n : n + m, n + m :].set(jnp.eye(m, dtype=a.dtype))
-    e = _expm(block)
+    e = expm(block)
     return e[:n, :n], e[:n, n : n + m], e[:n, n + m :]
 
 
-def _step_matrix(vehicle, h, rows, weighting):
+def _step_matrix(vehicle, h, rows, weighting, expm=_expm):
     """`S` of `[x_{k+1}; w_{k+1}; y_k] = S [x_k; w_k; r_k]` (see the module notes), the
     car's initial state's building blocks, and the sizes."""
     lm = linear_model_of(vehicle)
@@ -145,10 +192,10 @@ def _step_matrix(vehicle, h, rows, weighting):
     n_q, _, n_f, n_r = lm.sizes
     b, d = b[:, n_f:], d[:, n_f:]  # inputs [z0 (n_r), ż0 (n_r)]; no forces in a sweep
     body, outputs = rows
-    phi, g1, g2 = _foh(a, b, h)
+    phi, g1, g2 = _foh(a, b, h, expm)
     aw, bw, cw, dw = weighting.state_space()
     aw, bw, cw, dw = (x.astype(a.dtype) for x in (aw, bw, cw, dw))
-    phi_w, gw1, gw2 = _foh(aw, bw, h)
+    phi_w, gw1, gw2 = _foh(aw, bw, h, expm)
     eye, zero = jnp.eye(n_r, dtype=a.dtype), jnp.zeros((n_r, n_r), dtype=a.dtype)
     # r = [ẑ_k, ẑ_{k+1}, ẑ_{k+2}]: u⁺_k = p0 r, u⁻_k = p1 r, u⁺_{k+1} = p2 r.
     p0 = jnp.block([[eye, zero, zero], [-eye / h, eye / h, zero]])
@@ -184,6 +231,7 @@ def streaming_ride_metrics(
     pad: int,
     n_times: int,
     block: int = 256,
+    reverse_mode: bool = False,
 ) -> tuple[dict[str, jax.Array], jax.Array]:
     """The [`bgjax.ride_metrics`][] of one member, reduced inside the recursion.
 
@@ -200,6 +248,8 @@ def streaming_ride_metrics(
     - `block`: at most this many samples' inputs are read from the road at once; memory
       `O(block)`.
     - `n_times`: samples of the record (the road's grid points, as [`bgjax.wheel_inputs`][]).
+    - `reverse_mode`: discretise with `jax.scipy.linalg.expm`, which reverse mode can
+      differentiate (a design's gradient), instead of the sweep's faster forward-only one.
 
     **Returns:** `(metrics, success)`: the metrics of [`bgjax.ride_metrics`][] under the same
     keys, and whether every reduced value and the final state are finite.
@@ -209,13 +259,16 @@ def streaming_ride_metrics(
     n_r = lm.sizes[3]
     if len(tracks) != n_r:
         raise ValueError(
-            f"the wheel layout has {len(tracks)} wheels but the model has {n_r} road inputs "
+            f"the road has {len(tracks)} wheels (its layout) but the model has {n_r} road inputs "
             f"{lm.road_inputs}: pick the matching wheel layout"
         )
     body, deflections, tyres = ride_channels(names)
     rows = [names.index(n) for n, _ in deflections] + [names.index(n) for n, _ in tyres]
     h = spacing / speed
-    s, lm, n, n_w = _step_matrix(vehicle, h, (names.index(body), rows), iso2631_weighting("Wk"))
+    expm = jax.scipy.linalg.expm if reverse_mode else _expm
+    s, lm, n, n_w = _step_matrix(
+        vehicle, h, (names.index(body), rows), iso2631_weighting("Wk"), expm
+    )
     n_x, n_def = n + n_w, len(deflections)
 
     last = n_times - 1

@@ -34,10 +34,9 @@ from .._models import (
     static_tyre_loads,
 )
 from .._roads import RoadProfile, wheel_inputs
-from .._roads._profile import _LAYOUTS
 from ._lti import SimulationResult
 from ._simulate import simulate
-from ._streaming import padded_roads, ride_channels, streaming_ride_metrics
+from ._streaming import ride_channels, streaming_ride_metrics, streaming_roads, streams_with
 
 __all__ = ["SweepResult", "ride_metrics", "stack_profiles", "sweep"]
 
@@ -236,17 +235,11 @@ def _run_chunk(index, params, roads, padded, speeds, valid_sets, stand_in, optio
     return jax.vmap(one)(index)
 
 
-_STREAMING_OPTIONS = {"throw", "method", "scan"}
-
-
 def _streams(build, params, metrics, options) -> tuple[bool, str]:
     """Whether the members can stream (and why not)."""
     if metrics is not ride_metrics:
         return False, "the metrics are not bgjax.ride_metrics"
-    if set(options) - _STREAMING_OPTIONS or options.get("method", "auto") not in (
-        "auto",
-        "exact",
-    ):
+    if not streams_with(options):
         return False, f"simulate_options {sorted(set(options) - {'throw'})} need the trajectory"
     vehicle = eqx.filter_eval_shape(build, jax.tree.map(lambda x: x[0], params))
     if isinstance(vehicle, NonlinearHalfCar):
@@ -348,21 +341,14 @@ def sweep(
     if streaming and not can_stream:
         raise ValueError(f"streaming=True, but the members cannot stream: {why_not}")
     stream = can_stream if streaming is None else bool(streaming)
-    wheels = _LAYOUTS[layout]
-    n_tracks = roads.elevation.shape[-1]
-    tracks = tuple(min(track, n_tracks - 1) for _, track, _ in wheels)
-    behind = tuple(b * (0.0 if wheelbase is None else float(wheelbase)) for _, _, b in wheels)
-    n_times = roads.elevation.shape[1]
-
-    padded, pad = None, 0
+    padded, tracks, behind, pad = None, (), (), 0
     if stream:
-        most_behind = max(behind) / float(np.min(np.asarray(roads.spacing)))
-        padded, pad = padded_roads(roads.elevation, most_behind, int(block_size))
+        padded, tracks, behind, pad, _, _ = streaming_roads(roads, layout, wheelbase, block_size)
     setup = _MemberSetup(
         build=build, metrics=metrics, stream=stream, layout=layout,
         wheelbase=None if wheelbase is None else float(wheelbase), tracks=tracks,
-        behind=behind, n_roads=n_r, n_speeds=n_s, n_times=n_times, block=int(block_size),
-        pad=pad,
+        behind=behind, n_roads=n_r, n_speeds=n_s, n_times=roads.elevation.shape[1],
+        block=int(block_size), pad=pad,
     )  # fmt: skip
 
     devices = list(jax.devices() if devices is None else devices)
