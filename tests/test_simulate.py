@@ -281,3 +281,27 @@ def test_the_input_just_before_a_sample_belongs_to_the_interval_that_holds_it():
     expected = u_start[:-1] + slope * (before - ts[k])[:, None]
     np.testing.assert_allclose(u_of_t(jnp.asarray(before)), expected, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(u_of_t(jnp.asarray(ts[:-1])), u_start[:-1], rtol=0, atol=0)
+
+
+def test_vmap_scans_in_blocks_and_agrees_with_one_member_at_a_time():
+    """Under `vmap` the exact recursion runs in blocks written in place (several blocks and
+    a remainder here); each member, and its derivative, equals the unbatched run's."""
+    n = 4 * 250 + 117
+    roads = [random_road(n=n, seed=s)[0] for s in range(3)]
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *roads)
+    k_s = jnp.array([1.5e4, 2.0e4, 2.6e4])
+
+    def run(k, road):
+        car = bgjax.QuarterCar(**dict(QC, k_s=k))
+        return simulate(car, road).outputs
+
+    def slope(k, road):  # forward mode through the recursion's own derivative rule
+        return jax.jvp(lambda q: run(q, road), (k,), (jnp.ones_like(k),))[1]
+
+    batched = jax.jit(jax.vmap(run))(k_s, batch)
+    batched_slope = jax.jit(jax.vmap(slope))(k_s, batch)
+    for i, road in enumerate(roads):
+        np.testing.assert_allclose(batched[i], run(k_s[i], road), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(batched_slope[i], slope(k_s[i], road), rtol=1e-10,
+                                   atol=1e-18)  # fmt: skip
+    assert batched.shape == (3, n, batched.shape[-1])

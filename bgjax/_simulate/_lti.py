@@ -136,9 +136,34 @@ def _recursion(step_matrix, inputs, x0, unroll):
     that linear recursion into a backward scan of `Φᵀ` alone. Differentiating the scan
     directly would instead accumulate `Ṡ`'s cotangent as an outer product inside every
     step, several times the cost of the forward pass."""
+    return _primal_recursion(step_matrix, inputs, x0, unroll)
+
+
+def _plain_recursion(step_matrix, inputs, x0, unroll, blocks=False):
     step = _step_function(step_matrix, x0.shape[0])
-    x_end, (xs, ys) = _scan_in_blocks(step, x0, inputs, unroll)
+    if blocks:
+        x_end, (xs, ys) = _scan_in_blocks(step, x0, inputs, unroll)
+    else:
+        x_end, (xs, ys) = jax.lax.scan(step, x0, inputs, unroll=unroll)
     return xs, ys, x_end
+
+
+def _primal_recursion(step_matrix, inputs, x0, unroll):
+    """The recursion alone: one plain scan; under `vmap`, scanned in blocks (see
+    `_scan_in_blocks`: a batch's trajectories come out in place instead of transposed)."""
+
+    @jax.custom_batching.custom_vmap
+    def run(step_matrix, inputs, x0):
+        return _plain_recursion(step_matrix, inputs, x0, unroll)
+
+    @run.def_vmap
+    def run_batched(axis_size, in_batched, step_matrix, inputs, x0):
+        axes = [0 if b else None for b in in_batched]
+        blocked = functools.partial(_plain_recursion, unroll=unroll, blocks=True)
+        out = jax.vmap(blocked, in_axes=axes)(step_matrix, inputs, x0)
+        return out, (True, True, True)
+
+    return run(step_matrix, inputs, x0)
 
 
 # Samples per block of `_scan_in_blocks`: a block's inputs and outputs stay in cache, and the
