@@ -49,6 +49,17 @@ def program_store() -> Path | None:
     return _store
 
 
+# JAX settings that change what a trace produces.
+_TRACE_SETTINGS = (
+    "jax_enable_x64",
+    "jax_default_matmul_precision",
+    "jax_numpy_dtype_promotion",
+    "jax_numpy_rank_promotion",
+    "jax_default_prng_impl",
+    "jax_threefry_partitionable",
+)
+
+
 def _environment_fingerprint() -> str:
     """What every stored program depends on beyond its own arguments: bgjax's source (any
     edit invalidates every program), the libraries' versions, the precision and the
@@ -69,8 +80,9 @@ def _environment_fingerprint() -> str:
         versions.append(f"EQX_ON_ERROR={getattr(errors, 'EQX_ON_ERROR', None)}")
         digest.update(";".join(versions).encode())
         _fingerprint = digest.hexdigest()
-    # Read at each call: a process may switch precision after its first program.
-    return f"{_fingerprint}-x64={jax.config.jax_enable_x64}-{jax.default_backend()}"
+    # Read at each call: a process may change these settings after its first program.
+    settings = [getattr(jax.config, name, None) for name in _TRACE_SETTINGS]
+    return f"{_fingerprint}-{settings}-{jax.default_backend()}"
 
 
 def _skeleton(tree):

@@ -192,3 +192,13 @@ def test_the_key_changes_with_the_package_source(monkeypatch):
     monkeypatch.setattr(_programs, "_fingerprint", None)
     monkeypatch.setattr(_programs.Path, "read_bytes", lambda self: b"edited")
     assert _programs._environment_fingerprint() != before
+
+
+def test_the_key_changes_with_the_settings_a_trace_depends_on():
+    before = _programs._environment_fingerprint()
+    jax.config.update("jax_default_matmul_precision", "highest")
+    try:
+        assert _programs._environment_fingerprint() != before
+    finally:
+        jax.config.update("jax_default_matmul_precision", None)
+    assert _programs._environment_fingerprint() == before
