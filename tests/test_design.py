@@ -109,14 +109,15 @@ def test_simulated_roads_stream_and_agree_with_the_trajectory_route(car, roads):
                                simulate_options={"checkpoint_segment": 64})  # fmt: skip
     assert streamed.streaming is not None and trajectory.streaming is None
     theta = streamed.theta_start + jnp.asarray([0.2, -0.3])
-    (m1, ok1), (m2, ok2) = streamed.batch_metrics(theta), trajectory.batch_metrics(theta)
-    assert np.all(ok1) and np.all(ok2) and set(m1) == set(m2)
-    for name in m1:
-        np.testing.assert_allclose(m1[name], m2[name], rtol=1e-10, err_msg=name)
-    g1, g2 = (
-        jax.jit(jax.grad(lambda t, p=p: p.objective(t, 1.0, 0.5)[0]))(theta)
+    # One compiled program per route gives the metrics, the objective and its gradient.
+    ((j1, m1), g1), ((j2, m2), g2) = (
+        jax.jit(jax.value_and_grad(lambda t, p=p: p.objective(t, 1.0, 0.5), has_aux=True))(theta)
         for p in (streamed, trajectory)
     )
+    assert set(m1) == set(m2) and np.all(np.isfinite(j1))
+    for name in m1:
+        np.testing.assert_allclose(m1[name], m2[name], rtol=1e-10, err_msg=name)
+    np.testing.assert_allclose(j1, j2, rtol=1e-10)
     np.testing.assert_allclose(g1, g2, rtol=1e-8)
 
 
