@@ -193,6 +193,53 @@ def test_gradients_match_finite_differences():
         np.testing.assert_allclose(grad[i], fd, rtol=5e-4)
 
 
+def test_the_body_wheel_solve_and_its_adjoint_against_numpy():
+    """The solve behind every vehicle's frequency response, `(K − ω²M + jωB) X = R` with a
+    diagonal wheel block, and its hand-written reverse mode: values against numpy's dense
+    complex solve, the gradient with respect to every input against central differences
+    of it. A coupling that is not symmetric checks that the adjoint solves with `Zᵀ`."""
+    from bgjax._metrics._spectral import _body_wheel_solve
+
+    rng = np.random.default_rng(3)
+    n, body, m, n_w = 7, 3, 2, 5
+
+    def matrix(scale, shift):
+        a = shift * np.eye(n) + scale * rng.normal(size=(n, n))
+        a = a + a.T
+        a[body:, body:] = np.diag(np.diag(a[body:, body:]))  # wheels couple to the body only
+        return a
+
+    mass, damping, stiffness = matrix(0.1, 1.0), matrix(0.1, 0.5), matrix(1.0, 25.0)
+    stiffness[0, 4] += 0.3
+    args = [mass, damping, stiffness, np.linspace(0.5, 9.0, n_w),
+            rng.normal(size=(n, m, n_w)), rng.normal(size=(n, m, n_w))]  # fmt: skip
+    weights = rng.normal(size=(2, n, m, n_w))
+
+    def reference(mass, damping, stiffness, omega, rr, ri):
+        z = stiffness[..., None] - omega**2 * mass[..., None] + 1j * omega * damping[..., None]
+        x = np.linalg.solve(np.moveaxis(z, -1, 0), np.moveaxis(rr + 1j * ri, -1, 0))
+        return np.moveaxis(x, 0, -1)
+
+    def loss(*a):  # nonlinear in X, so that the cotangent differs from entry to entry
+        xr, xi = _body_wheel_solve(*a, body)
+        return jnp.sum(weights[0] * xr + weights[1] * xi**2)
+
+    xr, xi = _body_wheel_solve(*(jnp.asarray(a) for a in args), body)
+    np.testing.assert_allclose(xr + 1j * xi, reference(*args), rtol=1e-12, atol=1e-14)
+    grads = jax.jit(jax.grad(loss, argnums=range(6)))(*(jnp.asarray(a) for a in args))
+    h = 1e-6
+    for i, (arg, grad) in enumerate(zip(args, grads)):
+        direction = rng.normal(size=arg.shape)
+        values = []
+        for sign in (1, -1):
+            moved = list(args)
+            moved[i] = arg + sign * h * direction
+            x = reference(*moved)
+            values.append(np.sum(weights[0] * x.real + weights[1] * x.imag**2))
+        fd = (values[0] - values[1]) / (2 * h)
+        np.testing.assert_allclose(np.sum(np.asarray(grad) * direction), fd, rtol=1e-6)
+
+
 def test_bad_input_raises_when_concrete():
     car = bgjax.example_quarter_car()
     with pytest.raises(ValueError, match="speed"):

@@ -50,6 +50,7 @@ vehicles (damping ratios 0.2 to 0.4) and to 0.1 % down to about 0.05 (`tests/tes
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -241,8 +242,6 @@ class _Frf(eqx.Module):
             combine_r = jnp.moveaxis(combine_r, 0, -1)
             combine_i = jnp.moveaxis(combine_i, 0, -1)
         w, w2 = w[None, None, :], (w**2)[None, None, :]  # explicit ranks
-        zr = self.stiffness[..., None] - w2 * self.mass[..., None]
-        zi = w * self.damping[..., None]
         rr, ri, fr, fi = 0.0, 0.0, 0.0, 0.0
         for k in range(n_in):  # R = Σ_in (K̄ + jω B̄)[:, in] · combine[in]
             cr, ci = combine_r[None, k], combine_i[None, k]
@@ -254,13 +253,17 @@ class _Frf(eqx.Module):
             )
             fr, fi = fr + a * cr - b * ci, fi + a * ci + b * cr
         if self.body is None:
+            zr = self.stiffness[..., None] - w2 * self.mass[..., None]
+            zi = w * self.damping[..., None]
             qr, qi = _complex_solve(
                 jnp.moveaxis(zr, -1, 0), jnp.moveaxis(zi, -1, 0),
                 jnp.moveaxis(rr, -1, 0), jnp.moveaxis(ri, -1, 0),
             )  # fmt: skip
             qr, qi = jnp.moveaxis(qr, 0, -1), jnp.moveaxis(qi, 0, -1)
         else:
-            qr, qi = _body_wheel_solve(zr, zi, rr, ri, self.body)
+            qr, qi = _body_wheel_solve(
+                self.mass, self.damping, self.stiffness, omega, rr, ri, self.body
+            )
         yr, yi = fr, fi
         for k in range(self.mass.shape[0]):  # Y += (c_q − ω² c_a + jω c_v)[:, k] Q[k]
             a = self.out_position[:, k, None, None] - w2 * self.out_acceleration[:, k, None, None]
@@ -269,11 +272,71 @@ class _Frf(eqx.Module):
         return jnp.moveaxis(yr, -1, 0), jnp.moveaxis(yi, -1, 0)
 
 
-def _body_wheel_solve(zr, zi, rr, ri, body: int):
-    """`Z X = R` for `Z = [[Z_bb, Z_bw], [Z_wb, diag(d)]]` (complex, `Z_wb = Z_bwᵀ`).
+@functools.partial(jax.custom_vjp, nondiff_argnums=(6,))
+def _body_wheel_solve(mass, damping, stiffness, omega, rr, ri, body: int):
+    """`Z(ω) X = R` with `Z = K − ω² M + jω B` `(n, n)` whose last `n − body` coordinates (the
+    wheels) couple to the first `body` only, so that their block is diagonal.
 
-    Frequencies last: `z*` `(n, n, n_w)`, `r*` `(n, m, n_w)`.
+    Frequencies last: `omega` `(n_w,)`, `r*` `(n, m, n_w)`. Differentiated by the adjoint
+    solve: reverse mode through the elimination's expressions would keep `(n, n, n_w)`
+    cotangents of `Z` in memory, many times the forward's traffic.
     """
+    return _body_wheel_solve_forward(mass, damping, stiffness, omega, rr, ri, body)[0]
+
+
+def _dynamic_stiffness(mass, damping, stiffness, omega):
+    w = omega[None, None, :]
+    return stiffness[..., None] - w**2 * mass[..., None], w * damping[..., None]
+
+
+def _body_wheel_solve_forward(mass, damping, stiffness, omega, rr, ri, body):
+    zr, zi = _dynamic_stiffness(mass, damping, stiffness, omega)
+    # A barrier: fused into its consumers, the elimination's expressions are evaluated once
+    # per consumer (six times the cost of the solve itself).
+    xr, xi = jax.lax.optimization_barrier(_body_wheel_elimination(zr, zi, rr, ri, body))
+    return (xr, xi), (mass, damping, stiffness, omega, xr, xi)
+
+
+def _body_wheel_solve_backward(body, residuals, cotangents):
+    """For `X = Z⁻¹R` and `G = ∂L/∂X_r + j ∂L/∂X_i`: `R̄ = Z⁻ᴴ G` (one solve with `Zᵀ`, whose
+    wheel block is diagonal as well) and `Z̄ = −R̄ Xᴴ`, contracted at once with what `Z`
+    depends on: `K̄ = Σ_ω Re Z̄`, `M̄ = −Σ_ω ω² Re Z̄`, `B̄ = Σ_ω ω Im Z̄`,
+    `ω̄ = Σ_ab (−2ω M_ab Re Z̄_ab + B_ab Im Z̄_ab)`."""
+    mass, damping, stiffness, omega, xr, xi = residuals
+    gr, gi = cotangents
+    zr, zi = _dynamic_stiffness(mass, damping, stiffness, omega)
+    # R̄ = Z⁻ᴴ G  ⇔  Zᵀ conj(R̄) = conj(G)
+    yr, yi = jax.lax.optimization_barrier(
+        _body_wheel_elimination(zr.swapaxes(0, 1), zi.swapaxes(0, 1), gr, -gi, body)
+    )
+    rbar_r, rbar_i = yr, -yi
+    w = omega[None, None, :]  # explicit ranks
+
+    def outer(a, b):  # Σ_{m, ω} a_amω b_bmω
+        return jnp.einsum("amw,bmw->ab", a, b)
+
+    stiffness_bar = -(outer(rbar_r, xr) + outer(rbar_i, xi))
+    mass_bar = outer(rbar_r * w**2, xr) + outer(rbar_i * w**2, xi)
+    damping_bar = -(outer(rbar_i * w, xr) - outer(rbar_r * w, xi))
+    # Σ_ab Re Z̄_ab M_ab = −Σ_am (R̄r (M Xr) + R̄i (M Xi)), per ω; Im Z̄ with B alike.
+    mx_r, mx_i = (jnp.einsum("ab,bmw->amw", mass, x) for x in (xr, xi))
+    bx_r, bx_i = (jnp.einsum("ab,bmw->amw", damping, x) for x in (xr, xi))
+    re_m = -jnp.sum(rbar_r * mx_r + rbar_i * mx_i, axis=(0, 1))
+    im_b = -jnp.sum(rbar_i * bx_r - rbar_r * bx_i, axis=(0, 1))
+    w = omega
+    omega_bar = -2.0 * w * re_m + im_b
+    return mass_bar, damping_bar, stiffness_bar, omega_bar, rbar_r, rbar_i
+
+
+_body_wheel_solve.defvjp(_body_wheel_solve_forward, _body_wheel_solve_backward)
+
+
+def _body_wheel_elimination(zr, zi, rr, ri, body: int):
+    """The solve of `_body_wheel_solve`, `Z` given. Each entry is read many times: fused into
+    the elimination, an input that is an expression (a cotangent, in reverse mode) would be
+    evaluated at every read, so the inputs and the body's solution are materialised first
+    (barriers)."""
+    zr, zi, rr, ri = jax.lax.optimization_barrier((zr, zi, rr, ri))
     b, n = body, zr.shape[0]
     scale = 1.0 / (zr[b:, b:].diagonal().T ** 2 + zi[b:, b:].diagonal().T ** 2)
     inv_r = jnp.stack([zr[c, c] for c in range(b, n)]) * scale  # 1 / d, (n_w_heels, n_w)
@@ -287,7 +350,7 @@ def _body_wheel_solve(zr, zi, rr, ri, body: int):
         sr, si = sr - tr, si - ti
         tr, ti = _cmul(gr[:, None], gi[:, None], rr[None, c], ri[None, c])
         ur, ui = ur - tr, ui - ti
-    xb_r, xb_i = _small_solve(sr, si, ur, ui)
+    xb_r, xb_i = jax.lax.optimization_barrier(_small_solve(sr, si, ur, ui))
     xw_r, xw_i = [], []
     for c in range(b, n):
         vr, vi = rr[c], ri[c]
@@ -469,7 +532,17 @@ def _cumulative(u, centres, widths, outer, delay, quadrature: SpectralQuadrature
     n = jnp.exp(u)[..., None]
     lead = (None,) * jnp.ndim(u)
     centres, widths, outer = centres[lead], widths[lead], outer[lead]
-    modes = jnp.arcsinh((n - centres) / widths) - jnp.arcsinh((n - centres) / outer)
+    # asinh(d/s) − asinh(d/S) as one asinh, asinh(x) − asinh(y) = asinh(x√(1+y²) − y√(1+x²)),
+    # its argument in a form without cancellation; asinh by its logarithm (the grid needs no
+    # more accuracy, and this is a third of the cost of two `arcsinh`s over the table).
+    d = n - centres
+    z = (
+        d
+        * (outer - widths)
+        * (outer + widths)
+        / (widths * outer * (jnp.sqrt(outer**2 + d**2) + jnp.sqrt(widths**2 + d**2)))
+    )
+    modes = jnp.sign(z) * jnp.log(jnp.abs(z) + jnp.sqrt(z * z + 1.0))
     return (
         quadrature.log_density * u
         + quadrature.delay_density * delay * n[..., 0]
@@ -477,7 +550,7 @@ def _cumulative(u, centres, widths, outer, delay, quadrature: SpectralQuadrature
     )
 
 
-_TABLE = 512
+_TABLE = 128
 
 
 def _nodes(u_low, u_high, centres, widths, outer, delay, quadrature: SpectralQuadrature):
@@ -488,7 +561,8 @@ def _nodes(u_low, u_high, centres, widths, outer, delay, quadrature: SpectralQua
     # Φ⁻¹ by interpolation in a table of Φ on a fine logarithmic grid: a handful of
     # vectorised operations (a bisection loop costs more, in XLA's per-operation overhead,
     # than the whole frequency response). Its cells are ln(n_high/n_low)/_TABLE wide in
-    # ln n, 1.1 % for the ISO band; within a cell the breakpoints are spread linearly, which
+    # ln n, 4.3 % for the ISO band (512 cells gave the same accuracy on the test vehicles
+    # at three times the cost); within a cell the breakpoints are spread linearly, which
     # is all the grading a resonance narrower than that gets.
     table_u = u_low + (u_high - u_low) * jnp.linspace(0.0, 1.0, _TABLE)
     table_phi = phi(table_u)
@@ -756,11 +830,10 @@ def _spectral_metrics(
             power = power + 2.0 * tracks(n_p)[:, None] * cross
         return power
 
-    # A loop over the panels: each step's arrays stay in cache, however large the batch
-    # (one pass over every node at once is bound by memory traffic on a CPU).
-    shape = (quadrature.panels, quadrature.order)
-    power = jax.lax.map(panel_power, (n.reshape(shape), omega.reshape(shape)))
-    power = power.reshape(n.shape[0], len(outputs))
+    # Every node at once: with the solve's barriers, a loop over the panels only adds its
+    # per-step cost (measured: the frequency response 60 µs per member of a batch of 256
+    # at once, 113 µs as a loop).
+    power = panel_power((n, omega))
     road_psd = roughness * (n / REFERENCE_SPATIAL_FREQUENCY) ** (-waviness)
     # G_z(f) df = G_d(n) dn: the PSD per Hz is G_d(n)/v.
     psd = road_psd[:, None] * power / speed_s
