@@ -439,7 +439,9 @@ def frequency_response(
     input `i`, `e^{j2πft}`: a road height under one wheel (its rate `ż0 = j2πf·z0` goes with
     it, as it does on a real road) or a generalised force. It is computed from the
     second-order equations `(K − ω² M + jω B) Q = R(ω)` (see the module notes), with no
-    eigendecomposition; `jit`, `vmap` and `grad` apply.
+    eigendecomposition; `jit`, `vmap` and `grad` apply. Forward mode (`jax.jvp`,
+    `jax.jacfwd`) does not for the vehicles, whose solve is differentiated by its adjoint (a
+    custom VJP, which JAX runs in reverse only); a bare `LinearRideModel` supports both.
 
     **Arguments:**
 
@@ -625,7 +627,8 @@ def spectral_ride_metrics(
     the wheels, integrated over the band (module notes): the limit that
     [`bgjax.ride_metrics`][] of ever longer simulations tends to, at a fraction of the cost
     and without its statistical error. `jit`, `vmap` and `grad` apply, through the vehicle's
-    parameters, the speed, the roughness and the waviness.
+    parameters, the speed, the roughness and the waviness (reverse mode: see
+    [`bgjax.frequency_response`][] on forward mode).
 
     **Arguments:**
 
