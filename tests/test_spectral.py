@@ -193,11 +193,12 @@ def test_gradients_match_finite_differences():
         np.testing.assert_allclose(grad[i], fd, rtol=5e-4)
 
 
-def test_the_body_wheel_solve_and_its_adjoint_against_numpy():
+def test_the_body_wheel_solve_and_its_derivatives_against_numpy():
     """The solve behind every vehicle's frequency response, `(K − ω²M + jωB) X = R` with a
-    diagonal wheel block, and its hand-written reverse mode: values against numpy's dense
-    complex solve, the gradient with respect to every input against central differences
-    of it. A coupling that is not symmetric checks that the adjoint solves with `Zᵀ`."""
+    diagonal wheel block, and its hand-written derivative: values against numpy's dense
+    complex solve; forward and reverse mode with respect to every input against central
+    differences of it. A coupling that is not symmetric checks that the transposed solve
+    is the one with `Zᴴ`."""
     from bgjax._metrics._spectral import _body_wheel_solve
 
     rng = np.random.default_rng(3)
@@ -226,7 +227,8 @@ def test_the_body_wheel_solve_and_its_adjoint_against_numpy():
 
     xr, xi = _body_wheel_solve(*(jnp.asarray(a) for a in args), body)
     np.testing.assert_allclose(xr + 1j * xi, reference(*args), rtol=1e-12, atol=1e-14)
-    grads = jax.jit(jax.grad(loss, argnums=range(6)))(*(jnp.asarray(a) for a in args))
+    primals = tuple(jnp.asarray(a) for a in args)
+    grads = jax.jit(jax.grad(loss, argnums=range(6)))(*primals)
     h = 1e-6
     for i, (arg, grad) in enumerate(zip(args, grads)):
         direction = rng.normal(size=arg.shape)
@@ -238,6 +240,9 @@ def test_the_body_wheel_solve_and_its_adjoint_against_numpy():
             values.append(np.sum(weights[0] * x.real + weights[1] * x.imag**2))
         fd = (values[0] - values[1]) / (2 * h)
         np.testing.assert_allclose(np.sum(np.asarray(grad) * direction), fd, rtol=1e-6)
+        tangents = tuple(jnp.asarray(direction if j == i else np.zeros_like(a))
+                         for j, a in enumerate(args))  # fmt: skip
+        np.testing.assert_allclose(jax.jvp(loss, primals, tangents)[1], fd, rtol=1e-6)
 
 
 def test_bad_input_raises_when_concrete():

@@ -272,63 +272,64 @@ class _Frf(eqx.Module):
         return jnp.moveaxis(yr, -1, 0), jnp.moveaxis(yi, -1, 0)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(6,))
-def _body_wheel_solve(mass, damping, stiffness, omega, rr, ri, body: int):
-    """`Z(ω) X = R` with `Z = K − ω² M + jω B` `(n, n)` whose last `n − body` coordinates (the
-    wheels) couple to the first `body` only, so that their block is diagonal.
-
-    Frequencies last: `omega` `(n_w,)`, `r*` `(n, m, n_w)`. Differentiated by the adjoint
-    solve: reverse mode through the elimination's expressions would keep `(n, n, n_w)`
-    cotangents of `Z` in memory, many times the forward's traffic.
-    """
-    return _body_wheel_solve_forward(mass, damping, stiffness, omega, rr, ri, body)[0]
-
-
 def _dynamic_stiffness(mass, damping, stiffness, omega):
     w = omega[None, None, :]
     return stiffness[..., None] - w**2 * mass[..., None], w * damping[..., None]
 
 
-def _body_wheel_solve_forward(mass, damping, stiffness, omega, rr, ri, body):
+def _times(a, x):  # (n, n) · (n, m, n_w) per frequency
+    return jnp.einsum("ab,bmw->amw", a, x)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(6,))
+def _body_wheel_solve(mass, damping, stiffness, omega, rr, ri, body: int):
+    """`Z(ω) X = R` with `Z = K − ω² M + jω B` `(n, n)` whose last `n − body` coordinates (the
+    wheels) couple to the first `body` only, so that their block is diagonal.
+
+    Frequencies last: `omega` `(n_w,)`, `r*` `(n, m, n_w)`. Differentiated as a linear solve
+    (`dX = Z⁻¹(dR − dZ X)`, `jax.lax.custom_linear_solve`), so that reverse mode is one solve
+    with `Zᴴ`: through the elimination's expressions it would keep `(n, n, n_w)` cotangents of
+    `Z` in memory, many times the forward's traffic.
+    """
     zr, zi = _dynamic_stiffness(mass, damping, stiffness, omega)
     # A barrier: fused into its consumers, the elimination's expressions are evaluated once
     # per consumer (six times the cost of the solve itself).
-    xr, xi = jax.lax.optimization_barrier(_body_wheel_elimination(zr, zi, rr, ri, body))
-    return (xr, xi), (mass, damping, stiffness, omega, xr, xi)
+    return jax.lax.optimization_barrier(_body_wheel_elimination(zr, zi, rr, ri, body))
 
 
-def _body_wheel_solve_backward(body, residuals, cotangents):
-    """For `X = Z⁻¹R` and `G = ∂L/∂X_r + j ∂L/∂X_i`: `R̄ = Z⁻ᴴ G` (one solve with `Zᵀ`, whose
-    wheel block is diagonal as well) and `Z̄ = −R̄ Xᴴ`, contracted at once with what `Z`
-    depends on: `K̄ = Σ_ω Re Z̄`, `M̄ = −Σ_ω ω² Re Z̄`, `B̄ = Σ_ω ω Im Z̄`,
-    `ω̄ = Σ_ab (−2ω M_ab Re Z̄_ab + B_ab Im Z̄_ab)`."""
-    mass, damping, stiffness, omega, xr, xi = residuals
-    gr, gi = cotangents
+@_body_wheel_solve.defjvp
+def _body_wheel_solve_jvp(body, primals, tangents):
+    mass, damping, stiffness, omega, rr, ri = primals
+    d_mass, d_damping, d_stiffness, d_omega, d_rr, d_ri = tangents
+    xr, xi = _body_wheel_solve(*primals, body)
     zr, zi = _dynamic_stiffness(mass, damping, stiffness, omega)
-    # R̄ = Z⁻ᴴ G  ⇔  Zᵀ conj(R̄) = conj(G)
-    yr, yi = jax.lax.optimization_barrier(
-        _body_wheel_elimination(zr.swapaxes(0, 1), zi.swapaxes(0, 1), gr, -gi, body)
-    )
-    rbar_r, rbar_i = yr, -yi
-    w = omega[None, None, :]  # explicit ranks
+    w, dw = omega[None, None, :], d_omega[None, None, :]
+    # dZ X with dZ = dK − ω² dM − 2ω dω M + j(ω dB + dω B), as products of the (n, n)
+    # tangents: their transposes are contractions, with no (n, n, n_w) array between.
 
-    def outer(a, b):  # Σ_{m, ω} a_amω b_bmω
-        return jnp.einsum("amw,bmw->ab", a, b)
+    def dz_times(yr, yi):
+        re = _times(d_stiffness, yr) - _times(d_mass, w**2 * yr) - 2.0 * _times(mass, w * dw * yr)
+        im = _times(d_damping, w * yi) + _times(damping, dw * yi)
+        return re, im
 
-    stiffness_bar = -(outer(rbar_r, xr) + outer(rbar_i, xi))
-    mass_bar = outer(rbar_r * w**2, xr) + outer(rbar_i * w**2, xi)
-    damping_bar = -(outer(rbar_i * w, xr) - outer(rbar_r * w, xi))
-    # Σ_ab Re Z̄_ab M_ab = −Σ_am (R̄r (M Xr) + R̄i (M Xi)), per ω; Im Z̄ with B alike.
-    mx_r, mx_i = (jnp.einsum("ab,bmw->amw", mass, x) for x in (xr, xi))
-    bx_r, bx_i = (jnp.einsum("ab,bmw->amw", damping, x) for x in (xr, xi))
-    re_m = -jnp.sum(rbar_r * mx_r + rbar_i * mx_i, axis=(0, 1))
-    im_b = -jnp.sum(rbar_i * bx_r - rbar_r * bx_i, axis=(0, 1))
-    w = omega
-    omega_bar = -2.0 * w * re_m + im_b
-    return mass_bar, damping_bar, stiffness_bar, omega_bar, rbar_r, rbar_i
+    a_r, a_i = dz_times(xr, xi)  # (dZr Xr, dZi Xi)
+    b_r, b_i = dz_times(xi, xr)  # (dZr Xi, dZi Xr)
+    rhs = (d_rr - (a_r - a_i), d_ri - (b_r + b_i))
 
+    def matvec(x):
+        return (
+            jnp.einsum("abw,bmw->amw", zr, x[0]) - jnp.einsum("abw,bmw->amw", zi, x[1]),
+            jnp.einsum("abw,bmw->amw", zr, x[1]) + jnp.einsum("abw,bmw->amw", zi, x[0]),
+        )
 
-_body_wheel_solve.defvjp(_body_wheel_solve_forward, _body_wheel_solve_backward)
+    def solve(_, b):
+        return _body_wheel_elimination(zr, zi, b[0], b[1], body)
+
+    def transpose_solve(_, b):  # the real transpose of Z is Zᴴ, whose wheel block is diagonal
+        return _body_wheel_elimination(zr.swapaxes(0, 1), -zi.swapaxes(0, 1), b[0], b[1], body)
+
+    dx = jax.lax.custom_linear_solve(matvec, rhs, solve, transpose_solve)
+    return (xr, xi), dx
 
 
 def _body_wheel_elimination(zr, zi, rr, ri, body: int):
@@ -439,9 +440,7 @@ def frequency_response(
     input `i`, `e^{j2πft}`: a road height under one wheel (its rate `ż0 = j2πf·z0` goes with
     it, as it does on a real road) or a generalised force. It is computed from the
     second-order equations `(K − ω² M + jω B) Q = R(ω)` (see the module notes), with no
-    eigendecomposition; `jit`, `vmap` and `grad` apply. Forward mode (`jax.jvp`,
-    `jax.jacfwd`) does not for the vehicles, whose solve is differentiated by its adjoint (a
-    custom VJP, which JAX runs in reverse only); a bare `LinearRideModel` supports both.
+    eigendecomposition; `jit`, `vmap` and both modes of differentiation apply.
 
     **Arguments:**
 
@@ -627,8 +626,7 @@ def spectral_ride_metrics(
     the wheels, integrated over the band (module notes): the limit that
     [`bgjax.ride_metrics`][] of ever longer simulations tends to, at a fraction of the cost
     and without its statistical error. `jit`, `vmap` and `grad` apply, through the vehicle's
-    parameters, the speed, the roughness and the waviness (reverse mode: see
-    [`bgjax.frequency_response`][] on forward mode).
+    parameters, the speed, the roughness and the waviness.
 
     **Arguments:**
 
