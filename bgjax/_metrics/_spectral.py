@@ -229,9 +229,11 @@ class _Frf(eqx.Module):
         `combine_*` `(n_w, n_in, n_cols)`: complex combinations of the inputs (delays,
         tracks); `None` for the inputs themselves.
         """
-        # Frequencies last: every small-matrix operation below is an elementwise operation
-        # over all frequencies (and batch members), contiguous in memory, which XLA's CPU
-        # backend runs well; batched `dot`s or reductions over 2 to 7 entries it does not.
+        # Frequencies last, contiguous in memory. The input and output sums are products of
+        # the small coefficient matrices with `(n, n_cols, n_w)` arrays (their transposes are
+        # products too): written as elementwise sums, XLA's CPU backend evaluated their
+        # transposes in fusions that each recomputed the forward sums (the gradient cost
+        # 3.9 forward calls; as products 2.2).
         w = omega
         n_in = self.rhs_stiffness.shape[1]
         if combine_r is None:
@@ -242,16 +244,12 @@ class _Frf(eqx.Module):
             combine_r = jnp.moveaxis(combine_r, 0, -1)
             combine_i = jnp.moveaxis(combine_i, 0, -1)
         w, w2 = w[None, None, :], (w**2)[None, None, :]  # explicit ranks
-        rr, ri, fr, fi = 0.0, 0.0, 0.0, 0.0
-        for k in range(n_in):  # R = Σ_in (K̄ + jω B̄)[:, in] · combine[in]
-            cr, ci = combine_r[None, k], combine_i[None, k]
-            a, b = self.rhs_stiffness[:, k, None, None], w * self.rhs_damping[:, k, None, None]
-            rr, ri = rr + a * cr - b * ci, ri + a * ci + b * cr
-            a, b = (
-                self.feed_displacement[:, k, None, None],
-                w * self.feed_velocity[:, k, None, None],
-            )
-            fr, fi = fr + a * cr - b * ci, fi + a * ci + b * cr
+        # R = (K̄ + jω B̄) C and the feed-through F = (D_z + jω D_ż) C, C the combinations.
+        cr, ci = combine_r, combine_i
+        rr = _times(self.rhs_stiffness, cr) - w * _times(self.rhs_damping, ci)
+        ri = _times(self.rhs_stiffness, ci) + w * _times(self.rhs_damping, cr)
+        fr = _times(self.feed_displacement, cr) - w * _times(self.feed_velocity, ci)
+        fi = _times(self.feed_displacement, ci) + w * _times(self.feed_velocity, cr)
         if self.body is None:
             zr = self.stiffness[..., None] - w2 * self.mass[..., None]
             zi = w * self.damping[..., None]
@@ -264,11 +262,12 @@ class _Frf(eqx.Module):
             qr, qi = _body_wheel_solve(
                 self.mass, self.damping, self.stiffness, omega, rr, ri, self.body
             )
-        yr, yi = fr, fi
-        for k in range(self.mass.shape[0]):  # Y += (c_q − ω² c_a + jω c_v)[:, k] Q[k]
-            a = self.out_position[:, k, None, None] - w2 * self.out_acceleration[:, k, None, None]
-            b = w * self.out_velocity[:, k, None, None]
-            yr, yi = yr + a * qr[None, k] - b * qi[None, k], yi + a * qi[None, k] + b * qr[None, k]
+        # Y = F + (c_q − ω² c_a + jω c_v) Q
+        pr, pi = _times(self.out_position, qr), _times(self.out_position, qi)
+        ar, ai = _times(self.out_acceleration, qr), _times(self.out_acceleration, qi)
+        vr, vi = _times(self.out_velocity, qr), _times(self.out_velocity, qi)
+        yr = fr + pr - w2 * ar - w * vi
+        yi = fi + pi - w2 * ai + w * vr
         return jnp.moveaxis(yr, -1, 0), jnp.moveaxis(yi, -1, 0)
 
 
