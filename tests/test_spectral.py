@@ -285,3 +285,17 @@ def test_bad_members_of_a_batch_are_nan():
     )["comfort_wk"]
     np.testing.assert_allclose(out[0], b_t_zero, rtol=1e-12)
     assert abs(float(single) / float(b_t_zero) - 1) < 0.05
+
+
+@pytest.mark.parametrize("vehicle", [bgjax.example_quarter_car, bgjax.example_full_car])
+def test_a_parameter_replaced_by_a_plain_number_is_accepted(vehicle):
+    """`eqx.tree_at` bypasses `__init__`, so a leaf may be a Python float: the run-time
+    checks must still attach to it (they once raised "No arrays to thread error on to")."""
+    car = vehicle()
+    plain = eqx.tree_at(lambda c: c.m_s, car, 300.0)
+    array = eqx.tree_at(lambda c: c.m_s, car, jnp.asarray(300.0))
+    a = bgjax.spectral_ride_metrics(plain, 20.0, road_class="C")
+    b = bgjax.spectral_ride_metrics(array, 20.0, road_class="C")
+    assert set(a) == set(b)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)

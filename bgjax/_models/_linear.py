@@ -59,9 +59,12 @@ def _raise_if_concrete(bad: Bool[ArrayLike, "..."], message: str) -> None:
 
 
 def _error_if_traced(x: Array, bad: Bool[ArrayLike, "..."], message: str) -> Array:
-    """Run-time check of a traced value; concrete values were checked by `__check_init__`."""
+    """Run-time check of a traced value; concrete values were checked by `__check_init__`.
+
+    `x` may be a plain number where a leaf was replaced without `__init__` (`eqx.tree_at`):
+    `eqx.error_if` needs an array to attach its check to."""
     if _is_traced(x, bad):
-        return eqx.error_if(x, bad, message)
+        return eqx.error_if(jnp.asarray(x), bad, message)
     return x
 
 
