@@ -168,9 +168,7 @@ class _StoredJit:
             if stored["key"] != key:
                 return None
             return _Program(jax.export.deserialize(stored["exported"]), stored["out_skeleton"])
-        except FileNotFoundError:
-            return None
-        except Exception:  # a damaged or foreign file: trace again and replace it
+        except Exception:  # absent, damaged or foreign: trace again (and replace it)
             return None
 
     def _export(self, key: str, args, kwargs) -> _Program | None:

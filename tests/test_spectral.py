@@ -297,5 +297,5 @@ def test_a_parameter_replaced_by_a_plain_number_is_accepted(vehicle):
     a = bgjax.spectral_ride_metrics(plain, 20.0, road_class="C")
     b = bgjax.spectral_ride_metrics(array, 20.0, road_class="C")
     assert set(a) == set(b)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    for key in a:  # a constant folded into the program may round differently
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-12, err_msg=key)

@@ -40,6 +40,7 @@ from .._models import AbstractVehicle, LinearRideModel, NonlinearHalfCar
 from .._parameters import ParameterSpace
 from .._programs import stored_eval_shape, stored_jit
 from .._results import RESULTS, from_optimistix
+from .._simulate import linear_model_of
 from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
 from ._residuals import (
@@ -615,15 +616,11 @@ def _fit_without_road(
     return FitResult(**fields, state_names=_state_names(model))
 
 
-def _linear_model(model):
-    return model.linear_model()
-
-
 def _state_names(model) -> tuple[str, ...]:
     if isinstance(model, NonlinearHalfCar):
         coordinates = model.coordinates
     else:
-        coordinates = stored_eval_shape(_linear_model, model).coordinates
+        coordinates = stored_eval_shape(linear_model_of, model).coordinates
     return tuple(coordinates) + tuple(f"{q}_dot" for q in coordinates)
 
 

@@ -276,7 +276,7 @@ def _dynamic_stiffness(mass, damping, stiffness, omega):
     return stiffness[..., None] - w**2 * mass[..., None], w * damping[..., None]
 
 
-def _times(a, x):  # (n, n) · (n, m, n_w) per frequency
+def _times(a, x):  # (p, n) · (n, m, n_w), per frequency
     return jnp.einsum("ab,bmw->amw", a, x)
 
 
@@ -816,24 +816,18 @@ def _spectral_metrics(
     selection = np.zeros((len(wheels), n_cols))
     selection[np.arange(len(wheels)), column_of] = 1.0
 
-    def panel_power(panel):
-        """`|Y|²` summed over the tracks with their coherence, one panel's nodes."""
-        n_p, omega_p = panel
-        # e^{−j2πn·x} for a wheel x behind the front axle, in its track's column
-        phase = -2 * jnp.pi * n_p[:, None] * (behind[None, :] * wheelbase_s)
-        cr = jnp.cos(phase)[..., None] * selection[None]
-        ci = jnp.sin(phase)[..., None] * selection[None]
-        yr, yi = frf(omega_p, cr, ci)  # (n_p, n_out, n_cols)
-        power = jnp.sum(yr**2 + yi**2, axis=-1)
-        if n_cols == 2:
-            cross = yr[..., 0] * yr[..., 1] + yi[..., 0] * yi[..., 1]
-            power = power + 2.0 * tracks(n_p)[:, None] * cross
-        return power
-
-    # Every node at once: with the solve's barriers, a loop over the panels only adds its
-    # per-step cost (measured: the frequency response 60 µs per member of a batch of 256
-    # at once, 113 µs as a loop).
-    power = panel_power((n, omega))
+    # |Y|² summed over the tracks with their coherence, at every node at once (with the
+    # solve's barriers, a loop over the panels only adds its per-step cost: measured, the
+    # frequency response 60 µs per member of a batch of 256 at once, 113 µs as a loop).
+    # e^{−j2πn·x} for a wheel x behind the front axle, in its track's column:
+    phase = -2 * jnp.pi * n[:, None] * (behind[None, :] * wheelbase_s)
+    cr = jnp.cos(phase)[..., None] * selection[None]
+    ci = jnp.sin(phase)[..., None] * selection[None]
+    yr, yi = frf(omega, cr, ci)  # (n_nodes, n_out, n_cols)
+    power = jnp.sum(yr**2 + yi**2, axis=-1)
+    if n_cols == 2:
+        cross = yr[..., 0] * yr[..., 1] + yi[..., 0] * yi[..., 1]
+        power = power + 2.0 * tracks(n)[:, None] * cross
     road_psd = roughness * (n / REFERENCE_SPATIAL_FREQUENCY) ** (-waviness)
     # G_z(f) df = G_d(n) dn: the PSD per Hz is G_d(n)/v.
     psd = road_psd[:, None] * power / speed_s
