@@ -12,8 +12,11 @@ cache, keyed by everything the trace depended on:
 - the arguments' structure and every non-array part of them (pickled: static fields, option
   values), and each array's shape, dtype and weak type.
 
-A later process with the same key loads the program and calls it: no tracing, no lowering,
-and its compiled code comes from the compilation cache. Anything that cannot be stored (an
+A later process with the same key loads the program and calls it: no tracing. On the CPU the
+compiled executable is kept beside it (keyed as well by the processor's instruction set and
+the XLA flags), so a later process neither lowers nor compiles it; where that executable
+cannot be kept or loaded, the program is lowered again and its compiled code comes from the
+compilation cache. Anything that cannot be stored (an
 argument that does not pickle, a program holding a host callback, a function with a
 closure, a call under a transformation) runs through `eqx.filter_jit` as before. Off by
 default: a library user's process stores nothing.
@@ -22,6 +25,7 @@ default: a library user's process stores nothing.
 import contextlib
 import functools
 import hashlib
+import io
 import os
 import pickle
 import sys
@@ -100,6 +104,17 @@ def _skeleton(tree):
     return jax.tree.map(leaf, tree)
 
 
+def _key_bytes(tree) -> bytes:
+    """`tree` pickled without the memo: equal values give equal bytes whatever their
+    identity (with the memo, a dtype or a string shared by two leaves in one process and
+    held twice in another would give another key, and the program would be traced again)."""
+    buffer = io.BytesIO()
+    pickler = pickle.Pickler(buffer, protocol=5)
+    pickler.fast = True  # raises on a cyclic structure, which no key can name either
+    pickler.dump(tree)
+    return buffer.getvalue()
+
+
 def _fill(skeleton, arrays):
     """Put `arrays`, in order, where `skeleton` holds shapes."""
     leaves, structure = jax.tree.flatten(skeleton)
@@ -109,14 +124,76 @@ def _fill(skeleton, arrays):
 
 
 class _Program:
-    """A stored program, loaded: called with the arguments' arrays, returns the output."""
+    """A stored program, loaded: called with the arguments' arrays, returns the output.
+    `call` is the compiled executable, or the exported program (compiled at its first call)."""
 
-    def __init__(self, exported, out_skeleton):
-        self._call = jax.jit(exported.call)
+    def __init__(self, call, out_skeleton, exported: bytes | None = None):
+        self._call = call
         self._out_skeleton = out_skeleton
+        self._exported = exported  # with an executable: lowered again for other placements
 
     def __call__(self, arrays):
-        return _fill(self._out_skeleton, self._call(*arrays))
+        try:
+            out = self._call(*arrays)
+        except (TypeError, ValueError):
+            # An executable refuses arrays placed or typed otherwise than it was compiled
+            # for (another device, say); the exported program lowers for them.
+            if self._exported is None:
+                raise
+            self._call = jax.jit(jax.export.deserialize(self._exported).call)
+            self._exported = None
+            out = self._call(*arrays)
+        return _fill(self._out_skeleton, out)
+
+
+@functools.cache
+def _machine_fingerprint() -> str:
+    """What a compiled CPU executable depends on beyond its program: the processor's
+    instruction set (XLA compiles for the host's features) and the XLA flags."""
+    cpu = ""
+    with contextlib.suppress(OSError):
+        with open("/proc/cpuinfo") as f:
+            info = f.read()
+        cpu = "".join(line for line in info.splitlines()
+                      if line.startswith(("model name", "flags")))[:4096]  # fmt: skip
+    import platform
+
+    return hashlib.sha256(
+        f"{platform.machine()};{platform.processor()};{cpu};{os.environ.get('XLA_FLAGS')}".encode()
+    ).hexdigest()
+
+
+@functools.cache
+def _executables_supported() -> bool:
+    """Compiled executables are kept on the CPU only, and only where the LAPACK kernels they
+    may call can be registered before one is loaded (JAX registers them while lowering,
+    which a loaded executable skips; calling an unregistered kernel crashes the process)."""
+    if jax.default_backend() != "cpu":
+        return False
+    try:
+        from jax._src.lax.linalg import initialize_lapack
+        from jax.experimental import serialize_executable  # noqa: F401
+    except ImportError:
+        return False
+    initialize_lapack()
+    return True
+
+
+def _serialized_executable(compiled):
+    """`compiled` as bytes with its trees, or `None` where it cannot be kept."""
+    from jax.experimental import serialize_executable
+
+    try:
+        return serialize_executable.serialize(compiled)
+    except Exception:  # constants held as arguments, a backend without serialisation
+        return None
+
+
+def _loaded_executable(stored: dict):
+    from jax.experimental import serialize_executable
+
+    payload, in_tree, out_tree = stored["executable"]
+    return serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
 
 
 class _StoredJit:
@@ -142,7 +219,7 @@ class _StoredJit:
         if any(isinstance(x, jax.core.Tracer) for x in arrays):
             return self._jit(*args, **kwargs)  # inside another trace: part of that program
         try:
-            skeleton = pickle.dumps(_skeleton((args, kwargs)), protocol=5)
+            skeleton = _key_bytes(_skeleton((args, kwargs)))
         except Exception:  # an argument that does not pickle: no key can name it
             return self._jit(*args, **kwargs)
         key = hashlib.sha256(
@@ -167,9 +244,19 @@ class _StoredJit:
                 stored = pickle.load(f)
             if stored["key"] != key:
                 return None
-            return _Program(jax.export.deserialize(stored["exported"]), stored["out_skeleton"])
         except Exception:  # absent, damaged or foreign: trace again (and replace it)
             return None
+        if stored.get("machine") == _machine_fingerprint() and _executables_supported():
+            try:
+                return _Program(_loaded_executable(stored), stored["out_skeleton"],
+                                stored["exported"])  # fmt: skip
+            except Exception:  # lower the program again, as without an executable
+                pass
+        try:
+            exported = jax.export.deserialize(stored["exported"])
+        except Exception:
+            return None
+        return _Program(jax.jit(exported.call), stored["out_skeleton"])
 
     def _export(self, key: str, args, kwargs) -> _Program | None:
         dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
@@ -184,14 +271,24 @@ class _StoredJit:
 
         try:
             specs = _skeleton(leaves)
-            serialized = jax.export.export(jax.jit(flat))(*specs).serialize()
+            # A stored program is loaded by the same JAX and jaxlib only (both are in the
+            # key), so the cross-version guarantee JAX asks of custom calls (the LAPACK
+            # kernels of a QR solve, say) is not needed.
+            checks = [jax.export.DisabledSafetyCheck.custom_call("ALL")]
+            serialized = jax.export.export(jax.jit(flat), disabled_checks=checks)(*specs)
+            serialized = serialized.serialize()
             # Called as a later process will call it (its outputs' weak types are those the
             # serialised form keeps): the first run and the next give the same types.
             exported = jax.export.deserialize(serialized)
-            data = pickle.dumps(
-                {"key": key, "exported": serialized, "out_skeleton": out_skeleton[0]},
-                protocol=5,
-            )
+            stored = {"key": key, "exported": serialized, "out_skeleton": out_skeleton[0]}
+            call = jax.jit(exported.call)
+            if _executables_supported():
+                # Compiled here once, for this process's calls and for the next process.
+                call = call.lower(*specs).compile()
+                executable = _serialized_executable(call)
+                if executable is not None:
+                    stored.update(executable=executable, machine=_machine_fingerprint())
+            data = pickle.dumps(stored, protocol=5)
         except Exception:  # a host callback, an unserialisable output: not stored
             # ... and not tried again by later processes (a failed export costs a trace).
             with contextlib.suppress(OSError):
@@ -203,7 +300,7 @@ class _StoredJit:
         except OSError as error:  # a store that cannot be written costs speed, not results
             warnings.warn(f"could not store a traced program in {path.parent}: {error}",
                           stacklevel=3)  # fmt: skip
-        return _Program(exported, out_skeleton[0])
+        return _Program(call, out_skeleton[0], serialized if "executable" in stored else None)
 
 
 _shapes: dict[bytes, object] = {}
@@ -217,7 +314,7 @@ def stored_eval_shape(fn: Callable, *args):
         raise TypeError(f"stored_eval_shape: {fn.__qualname__} has a closure")
     try:
         name = f"{fn.__module__}.{fn.__qualname__}"
-        skeleton = pickle.dumps((name, jax.config.jax_enable_x64, _skeleton(args)), protocol=5)
+        skeleton = _key_bytes((name, jax.config.jax_enable_x64, _skeleton(args)))
     except Exception:
         return eqx.filter_eval_shape(fn, *args)
     if skeleton in _shapes:

@@ -198,6 +198,25 @@ def test_a_minimiser_and_multistart_also_fit():
     np.testing.assert_allclose(bfgs.estimate, res.estimate, rtol=1e-3)
 
 
+@pytest.mark.parametrize("solver", [None, optx.Dogleg(rtol=1e-8, atol=1e-8)],
+                         ids=["levenberg-marquardt", "dogleg"])  # fmt: skip
+def test_residuals_evaluated_ahead_of_the_step_give_the_steps_own_evaluation(solver, monkeypatch):
+    """The Gauss–Newton family is stepped with the residuals and Jacobian evaluated before
+    each step, where the solver asks for them; the route where the step evaluates them
+    itself (a host callback inside it) must give the same iterates, to rounding."""
+    from bgjax._identify import _fit
+
+    run = qc_run(seed=3)
+    start = bgjax.QuarterCar(**dict(QC, k_s=15000.0, b_s=1700.0))
+    ahead = fit(start, run, free=["k_s", "b_s"], solver=solver)
+    monkeypatch.setattr(_fit, "_evaluates_ahead", lambda solver: False)
+    inside = fit(start, run, free=["k_s", "b_s"], solver=solver)
+    assert ahead.converged and inside.converged
+    assert ahead.n_steps == inside.n_steps
+    np.testing.assert_allclose(ahead.history, inside.history, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(ahead.estimate, inside.estimate, rtol=1e-12, atol=0)
+
+
 def test_an_optax_minimiser_descends():
     run = qc_run(seed=1)
     start = bgjax.QuarterCar(**dict(QC, k_s=16000.0, b_s=1800.0))

@@ -187,6 +187,67 @@ def test_a_new_process_loads_the_vehicle_programs_without_tracing(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
 
 
+def test_a_new_process_runs_the_kept_executable_of_a_program_with_lapack_kernels(tmp_path):
+    """On the CPU the compiled executable is kept: a second process runs it without tracing,
+    lowering or compiling (each is made to fail there), including the LAPACK kernels a
+    linear solve, a QR solve and an eigenvalue problem call, and agrees bit for bit."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import jax.numpy as jnp
+        import lineax as lx
+        import numpy as np
+        import bgjax
+        from bgjax import _programs
+
+        @bgjax.stored_jit
+        def kernels(a, b):
+            qr = lx.linear_solve(lx.MatrixLinearOperator(a[:, :3]), b, lx.QR()).value
+            return jnp.linalg.solve(a, b), qr, jnp.sort(jnp.linalg.eigvals(a).real)
+
+        bgjax.enable_program_store(sys.argv[1])
+        if sys.argv[2] == "load":
+            def refuse(*args, **kwargs):
+                raise AssertionError("traced, lowered or compiled again")
+            _programs._StoredJit._export = refuse
+            jax.export.deserialize = refuse
+            jax.stages.Lowered.compile = refuse
+        rng = np.random.default_rng(0)
+        a = jnp.asarray(rng.normal(size=(5, 5)) + 5.0 * np.eye(5))
+        out = kernels(a, jnp.arange(5.0))
+        np.save(sys.argv[3], np.concatenate([np.ravel(x) for x in out]))
+        """
+    )
+    # Run-time checks as the command line has them (equinox's host callbacks cannot be kept).
+    env = dict(os.environ, JAX_PLATFORMS="cpu", EQX_ON_ERROR="nan")
+    for mode in ("export", "load"):
+        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), mode,
+                               str(tmp_path / f"{mode}.npy")], env=env, capture_output=True,
+                              text=True, timeout=300)  # fmt: skip
+        assert done.returncode == 0, done.stderr[-3000:]
+        assert len(_programs_in(tmp_path / "programs")) == 1
+    np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
+
+
+def test_an_executable_kept_for_another_machine_is_not_loaded(store, monkeypatch):
+    x = jnp.arange(3.0)
+    _scaled(x, 6.0)
+    _scaled._loaded.clear()
+    monkeypatch.setattr(_programs, "_machine_fingerprint", lambda: "another processor")
+    monkeypatch.setattr(_programs, "_loaded_executable", pytest.fail)
+    np.testing.assert_array_equal(_scaled(x, 6.0), 6.0 * x)  # lowered from the program
+    assert TRACES == [6.0]
+
+
+def test_equal_arguments_give_one_key_whatever_their_identity():
+    name = "".join(["front", "_left"])
+    shared = (name, name, np.dtype("float64"), np.dtype("float64"))
+    separate = (name, "".join(["front", "_left"]), np.dtype("float64"), np.dtype("<f8"))
+    assert _programs._key_bytes(shared) == _programs._key_bytes(separate)
+
+
 def test_the_key_changes_with_the_package_source(monkeypatch):
     before = _programs._environment_fingerprint()
     monkeypatch.setattr(_programs, "_fingerprint", None)

@@ -215,14 +215,38 @@ def _band_matrix(n, dt, band):
     return keep
 
 
-def _objective(solver, problem: FitProblem):
+def _objective(solver, problem: FitProblem, at=None):
     """The function the optimistix solver sees, `fn(θ, args) -> (value, None)`: the
     residuals for a least-squares solver, ½‖r‖² for a minimiser (reverse mode through the
-    simulation, traced in the minimiser's step)."""
+    simulation, traced in the minimiser's step).
+
+    `at = (r, J)`: the residuals and their Jacobian already evaluated at the point where the
+    solver evaluates next (see `_evaluates_ahead`), given as the value and linearisation of
+    `fn` there. The step is then a program without the simulation and without a host
+    callback, which the program store can keep."""
+    if at is not None:
+        r_at, jac_at = at
+
+        @jax.custom_jvp
+        def evaluated(theta):
+            return r_at
+
+        @evaluated.defjvp
+        def evaluated_jvp(primals, tangents):
+            return r_at, jac_at @ tangents[0]
+
+        return lambda theta, args: (evaluated(theta), None)
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
         residuals = least_squares_objective(problem)
         return lambda theta, args: (residuals(theta), None)
     return lambda theta, args: (minimiser_loss(theta, problem), None)
+
+
+def _evaluates_ahead(solver) -> bool:
+    """Whether the solver's step evaluates the residuals at one point only, the `y_eval` its
+    state names before the step (optimistix's Gauss–Newton family: Levenberg–Marquardt,
+    dogleg, Gauss–Newton), so they can be evaluated before the step, outside its program."""
+    return isinstance(solver, optx.AbstractGaussNewton)
 
 
 def _check_modules(tree) -> None:
@@ -800,9 +824,9 @@ def _structs(fn, theta):
     return jax.eval_shape(lambda: fn(theta, None))
 
 
-def _init_state(solver, problem: FitProblem, theta):
+def _init_state(solver, problem: FitProblem, theta, at=None):
     """The solver's state at θ."""
-    fn = _objective(solver, problem)
+    fn = _objective(solver, problem, at)
     f_struct, aux_struct = _structs(fn, theta)
     return solver.init(fn, theta, None, _OPTIONS, f_struct, aux_struct, _TAGS)
 
@@ -817,19 +841,26 @@ def _state_arrays(state) -> list:
     return [jnp.asarray(x, dtype=x.dtype) for x in jax.tree.leaves(eqx.filter(state, eqx.is_array))]
 
 
-def _state(solver, problem: FitProblem, theta, arrays):
+def _state(solver, problem: FitProblem, theta, arrays, at=None):
     """The solver state whose arrays are `arrays` (from `_state_arrays`)."""
-    template = eqx.filter_eval_shape(_init_state, solver, problem, theta)
+    template = eqx.filter_eval_shape(_init_state, solver, problem, theta, at)
     dynamic, static = eqx.partition(template, lambda x: isinstance(x, jax.ShapeDtypeStruct))
     return eqx.combine(jax.tree.unflatten(jax.tree.structure(dynamic), arrays), static)
 
 
+def _next_evaluation(state, theta):
+    """Where the solver evaluates the residuals in its next step."""
+    return jnp.asarray(getattr(state, "y_eval", theta), dtype=theta.dtype)
+
+
 @stored_jit
-def _init(solver, problem: FitProblem, theta):
-    """`(θ, the arrays of the solver's state at θ)`. θ comes out of the same program as the
-    state, so that the first step's arguments are placed as every later step's are (an
-    uncommitted θ beside committed state arrays would compile the step once more)."""
-    return theta, _state_arrays(_init_state(solver, problem, theta))
+def _init(solver, problem: FitProblem, theta, at=None):
+    """`(θ, the arrays of the solver's state at θ, where it evaluates next)`. θ comes out of
+    the same program as the state, so that the first step's arguments are placed as every
+    later step's are (an uncommitted θ beside committed state arrays would compile the step
+    once more)."""
+    state = _init_state(solver, problem, theta, at)
+    return theta, _state_arrays(state), _next_evaluation(state, theta)
 
 
 def _loss_of(theta, state, problem):
@@ -844,19 +875,20 @@ def _loss_of(theta, state, problem):
 
 
 @stored_jit
-def _step(solver, problem: FitProblem, theta, state_arrays):
-    fn = _objective(solver, problem)
-    state = _state(solver, problem, theta, state_arrays)
+def _step(solver, problem: FitProblem, theta, state_arrays, at=None):
+    fn = _objective(solver, problem, at)
+    state = _state(solver, problem, theta, state_arrays, at)
     theta, state, _ = solver.step(fn, theta, None, _OPTIONS, state, _TAGS)
     done, result = solver.terminate(fn, theta, None, _OPTIONS, state, _TAGS)
     ok = result == optx.RESULTS.successful
-    return theta, _state_arrays(state), done, result, ok, _loss_of(theta, state, problem)
+    loss = _loss_of(theta, state, problem)
+    return theta, _state_arrays(state), done, result, ok, loss, _next_evaluation(state, theta)
 
 
 @stored_jit
-def _finish(solver, problem: FitProblem, theta, state_arrays, result):
-    fn = _objective(solver, problem)
-    state = _state(solver, problem, theta, state_arrays)
+def _finish(solver, problem: FitProblem, theta, state_arrays, result, at=None):
+    fn = _objective(solver, problem, at)
+    state = _state(solver, problem, theta, state_arrays, at)
     return solver.postprocess(fn, theta, None, None, _OPTIONS, state, _TAGS, result)[0]
 
 
@@ -864,20 +896,29 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
     """Step the solver by hand, recording the loss after each iteration (a Python loop over
     iterations, each one compiled once). A start whose simulation fails raises
     `ValueError(start_failure(θ))`. Returns `(θ, history, n, converged, reason, code,
-    evaluation)`, `code` a `RESULTS`, the last the residuals and Jacobian at the optimum."""
+    evaluation)`, `code` a `RESULTS`, the last the residuals and Jacobian at the optimum.
+
+    For the Gauss–Newton family each iteration evaluates the residuals and their Jacobian
+    (one compiled simulation, [`evaluate`][]) where the solver asks for them, then steps; for
+    other solvers the step evaluates them itself."""
     theta = theta0
     # Residuals and Jacobian at the start (the same compiled function gives the covariance's
     # Jacobian at the optimum).
     first = evaluate_concrete(problem, theta, True)
     if not bool(first.success):
         raise ValueError(start_failure(theta))
-    theta, state = _init(solver, problem, theta)
+    ahead = _evaluates_ahead(solver)
+    at = (first.residuals, first.jacobian) if ahead else None
+    theta, state, y_eval = _init(solver, problem, theta, at)
     history = [0.5 * float(np.sum(np.asarray(first.residuals) ** 2))]
     reason, converged, n = "maximum number of steps reached", False, 0
     code = RESULTS.max_steps_reached
     result = optx.RESULTS.successful
     for n in range(1, max_steps + 1):
-        theta, state, done, result, ok, loss = _step(solver, problem, theta, state)
+        if ahead and n > 1:  # the first step evaluates at θ₀, where `first` is
+            ev = evaluate_concrete(problem, y_eval, True)
+            at = (ev.residuals, ev.jacobian)
+        theta, state, done, result, ok, loss, y_eval = _step(solver, problem, theta, state, at)
         history.append(float(loss))
         if progress is not None:
             progress(n, float(loss))
@@ -892,7 +933,7 @@ def _iterate(solver, problem, theta0, max_steps, progress, start_failure):
             )
             code = RESULTS.successful if converged else from_optimistix(result)
             break
-    theta = _finish(solver, problem, theta, state, result)
+    theta = _finish(solver, problem, theta, state, result, at)
     final = evaluate_concrete(problem, theta, True)
     return theta, history, n, bool(converged), reason, code, final
 
