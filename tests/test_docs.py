@@ -20,10 +20,10 @@ _spec.loader.exec_module(hooks)
 def test_the_hook_reads_every_public_name():
     public = {
         name
-        for name in vars(bgjax)
+        for name in dir(bgjax)
         if not name.startswith("_") and not type(getattr(bgjax, name)).__name__ == "module"
     }
-    assert set(hooks.public_names()) == public
+    assert set(hooks.public_names()) == public == set(bgjax.__all__)
 
 
 def test_every_public_name_has_one_reference_entry():

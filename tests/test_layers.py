@@ -2,6 +2,9 @@
 identification both build on simulation and the parameter space, and not on each other)."""
 
 import ast
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import bgjax
@@ -59,3 +62,32 @@ def test_no_module_imports_a_layer_above_or_beside_it():
             if target != unit and RANK[target] >= RANK[unit]:
                 wrong.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
     assert not wrong, wrong
+
+
+def test_each_name_is_imported_on_first_use():
+    """`import bgjax` imports no layer; the kinematics pull in neither the ride models, the
+    optimisers of the design nor diffrax; a name the package lacks is an AttributeError."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import bgjax
+        loaded = lambda: {m for m in ("jax", "diffrax", "optax", "bgjax._models",
+                                      "bgjax._design", "bgjax._kinematics") if m in sys.modules}
+        print(sorted(loaded()))
+        bgjax.SwingAxle
+        print(sorted(loaded()))
+        try:
+            bgjax.swing_axel
+        except AttributeError as error:
+            print(error)
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, check=True)  # fmt: skip
+    first, after, error = done.stdout.splitlines()
+    assert first == "[]"
+    assert after == "['bgjax._kinematics', 'jax']"
+    assert error == "module 'bgjax' has no attribute 'swing_axel'"
+    namespace = {}
+    exec("from bgjax import *", namespace)
+    assert {"simulate", "fit", "SwingAxle", "RESULTS"} <= set(namespace)

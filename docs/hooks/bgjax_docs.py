@@ -59,10 +59,11 @@ def source_digest(source: Path) -> str:
 def public_names() -> list[str]:
     tree = ast.parse((ROOT / "bgjax" / "__init__.py").read_text(encoding="utf-8"))
     names = []
-    for node in tree.body:
-        if isinstance(node, ast.ImportFrom):
+    for node in ast.walk(tree):  # the re-exports sit in an `if TYPE_CHECKING:` block
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
             names += [alias.asname or alias.name for alias in node.names]
-        elif isinstance(node, ast.Assign):
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
             names += [t.id for t in node.targets if isinstance(t, ast.Name)]
     return [n for n in names if not n.startswith("_")]
 
