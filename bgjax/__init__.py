@@ -11,8 +11,8 @@ diffrax. The imports below name every export for type checkers and the documenta
 
 import ast as _ast
 import importlib as _importlib
-from pathlib import Path as _Path
 import typing as _typing
+from pathlib import Path as _Path
 
 if _typing.TYPE_CHECKING:
     from ._design import (

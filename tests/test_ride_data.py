@@ -323,6 +323,23 @@ def test_csv_fast_parse_defers_to_the_row_reader_where_it_cannot_vouch(tmp_path,
         np.testing.assert_array_equal(table.rows, reference.rows)
 
 
+def test_a_small_file_is_read_row_by_row_and_a_large_one_by_the_fast_parse(tmp_path, monkeypatch):
+    from bgjax._identify import _readers
+
+    path = tmp_path / "log.csv"
+    path.write_text("time,a\n" + "".join(f"{0.01 * i!r},{i / 7!r}\n" for i in range(200)))
+    calls = []
+    fast = _readers._read_csv_fast
+    monkeypatch.setattr(_readers, "_read_csv_fast", lambda p: calls.append(p) or fast(p))
+    small = _readers._read_csv(path)
+    assert calls == []
+    monkeypatch.setattr(_readers, "_FAST_PARSE_BYTES", path.stat().st_size)
+    large = _readers._read_csv(path)
+    assert calls == [path]
+    np.testing.assert_array_equal(small.data, large.data)
+    np.testing.assert_array_equal(small.rows, large.rows)
+
+
 # ---------------------------------------------------------------------------------------------
 # resampling, profiles, units
 

@@ -81,11 +81,16 @@ def _parse_metadata(meta_path: Path, text: str) -> dict[str, Any]:
     return meta
 
 
+# Below this size the row-by-row reader (about 10 µs a row) is done before pandas would be
+# imported (about 0.25 s): a run of a few thousand rows reads quicker without it.
+_FAST_PARSE_BYTES = 2_000_000
+
+
 def _read_csv(path: Path) -> _Table:
     """A CSV file's table: parsed by pandas' C reader where the file is plain (the header,
-    then one row of numbers per line), by `_read_csv_rows` otherwise, which also gives every
-    error its row and column."""
-    table = _read_csv_fast(path)
+    then one row of numbers per line) and large, by `_read_csv_rows` otherwise, which also
+    gives every error its row and column. Both read every number bit for bit the same."""
+    table = _read_csv_fast(path) if path.stat().st_size >= _FAST_PARSE_BYTES else None
     return _read_csv_rows(path) if table is None else table
 
 
