@@ -135,9 +135,10 @@ class _Program:
     def __call__(self, arrays):
         try:
             out = self._call(*arrays)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, jax.errors.JaxRuntimeError):
             # An executable refuses arrays placed or typed otherwise than it was compiled
-            # for (another device, say); the exported program lowers for them.
+            # for (another device, say), or one kept by another version is incomplete; the
+            # exported program lowers for them.
             if self._exported is None:
                 raise
             self._call = jax.jit(jax.export.deserialize(self._exported).call)
@@ -177,6 +178,23 @@ def _executables_supported() -> bool:
         return False
     initialize_lapack()
     return True
+
+
+@contextlib.contextmanager
+def _without_compilation_cache():
+    """Compile afresh: an executable that JAX loaded from its persistent compilation cache
+    serialises without its kernels (XLA:CPU in jaxlib 0.10 then fails at the first call
+    with "Function ... not found"), so a kept executable is never one read from that cache."""
+    from jax.experimental.compilation_cache import compilation_cache
+
+    before = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()  # JAX decides once per process whether to use it
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", before)
+        compilation_cache.reset_cache()  # the next compilation decides again, with it on
 
 
 def _serialized_executable(compiled):
@@ -284,7 +302,8 @@ class _StoredJit:
             call = jax.jit(exported.call)
             if _executables_supported():
                 # Compiled here once, for this process's calls and for the next process.
-                call = call.lower(*specs).compile()
+                with _without_compilation_cache():
+                    call = call.lower(*specs).compile()
                 executable = _serialized_executable(call)
                 if executable is not None:
                     stored.update(executable=executable, machine=_machine_fingerprint())

@@ -3,12 +3,12 @@
 Each command runs twice as a whole process (`python -m bgjax ...`) with a fresh, empty
 persistent compilation cache (`BGJAX_CACHE_DIR`): the first run compiles and fills it, the
 second loads from it. Reported: the wall time of each, their ratio (target: the second at
-most 40 % of the first) and, as the floor no cache can remove, the time of `import bgjax`
-alone (which imports JAX). Commands: `bgjax kinematics`, `bgjax fit` of the shipped
-half-car sample, and `bgjax fit` of a 7-DOF full-car run written here with
-`bgjax.save_ride_data`.
+most 40 % of the first) and, as floors no cache can remove, the time of `import jax` alone and
+of importing what `bgjax fit` uses (bgjax imports each name on first use). Commands:
+`bgjax kinematics`, `bgjax fit` of the shipped half-car sample, and `bgjax fit` of a 7-DOF
+full-car run written here with `bgjax.save_ride_data`.
 
-`--quick` proves the script runs: `import bgjax` and `bgjax vehicle` (no compilation) once.
+`--quick` proves the script runs: the imports and `bgjax vehicle` (no compilation) once.
 
     python -m experiments.cli_second_run [--quick] [--out DIR] [--force]
 """
@@ -88,7 +88,12 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
         env = dict(os.environ)
         env.pop("EQX_ON_ERROR", None)
         env.pop("XLA_FLAGS", None)  # the suite's unoptimised compiles are not a user's
-        import_s = _timed(["-c", "import bgjax"], env)
+        imports = {
+            "jax": _timed(["-c", "import jax"], env),
+            "the fit's modules": _timed(
+                ["-c", "import bgjax; bgjax.fit, bgjax.write_fit_report, bgjax.load_ride_data"], env
+            ),
+        }
         if quick:
             commands = {"vehicle": ["-m", "bgjax", "vehicle", "--model", "quarter-car"]}
         else:
@@ -109,11 +114,11 @@ def main(quick: bool = False, out_dir: str | os.PathLike | None = None, *,
     # A quick run compiles nothing: its ratio is no measurement of the cache.
     targets = {} if quick else {f"{k}: second run <= 40 % of the first": v["ratio"] <= 0.4
                                 for k, v in rows.items()}  # fmt: skip
-    results = {"quick": quick, "import_bgjax_s": import_s, "commands": rows, "targets": targets}
+    results = {"quick": quick, "import_s": imports, "commands": rows, "targets": targets}
     lines = [
         f"# Command line: first and second run ({'quick' if quick else 'full'})",
         "",
-        f"`import bgjax` alone: {import_s:.2f} s",
+        "Imports alone: " + ", ".join(f"{k} {v:.2f} s" for k, v in imports.items()),
         "",
         "| command | first run [s] | second run [s] | second / first |",
         "|---|---:|---:|---:|",

@@ -231,6 +231,50 @@ def test_a_new_process_runs_the_kept_executable_of_a_program_with_lapack_kernels
     np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
 
 
+def test_an_executable_kept_after_a_compilation_cache_hit_runs(tmp_path):
+    """A program kept again (here: under another key, as after an edit to bgjax) whose compiled
+    code the compilation cache already holds: the executable kept is a fresh compilation, and
+    a later process runs it without lowering or compiling."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        jax.config.update("jax_compilation_cache_dir", sys.argv[1] + "/jax")
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+        import jax.numpy as jnp
+        import numpy as np
+        import bgjax
+        from bgjax import _programs
+
+        @bgjax.stored_jit
+        def fused(x):
+            return jnp.concatenate([jnp.log(x), jnp.exp(x)]) * 2.0
+
+        bgjax.enable_program_store(sys.argv[1])
+        _programs._environment_fingerprint()
+        _programs._fingerprint = sys.argv[2]  # as bgjax's source would
+        if sys.argv[3] == "load":
+            def refuse(*args, **kwargs):
+                raise AssertionError("traced, lowered or compiled again")
+            _programs._StoredJit._export = refuse
+            jax.export.deserialize = refuse
+            jax.stages.Lowered.compile = refuse
+        np.save(sys.argv[4], fused(jnp.linspace(1.0, 2.0, 5)))
+        """
+    )
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for version, mode in [("a", "export"), ("b", "export"), ("b", "load")]:
+        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), version, mode,
+                               str(tmp_path / f"{version}{mode}.npy")], env=env,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert done.returncode == 0, done.stderr[-3000:]
+    assert len(_programs_in(tmp_path / "programs")) == 2
+    expected = np.load(tmp_path / "aexport.npy")
+    np.testing.assert_array_equal(np.load(tmp_path / "bload.npy"), expected)
+
+
 def test_an_executable_kept_for_another_machine_is_not_loaded(store, monkeypatch):
     x = jnp.arange(3.0)
     _scaled(x, 6.0)
