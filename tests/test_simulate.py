@@ -283,6 +283,66 @@ def test_the_input_just_before_a_sample_belongs_to_the_interval_that_holds_it():
     np.testing.assert_allclose(u_of_t(jnp.asarray(ts[:-1])), u_start[:-1], rtol=0, atol=0)
 
 
+def _assert_equal_to_rounding(actual, expected):
+    """Each channel equal to rounding on its own scale: the shared recursion sums in another
+    order, so values that pass through zero differ by far more than their own magnitude's
+    rounding."""
+    actual, expected = np.asarray(actual), np.asarray(expected)
+    scale = np.abs(expected).max(axis=0)
+    assert np.all(np.abs(actual - expected).max(axis=0) <= 1e-13 * scale), (
+        np.abs(actual - expected).max(axis=0) / scale
+    )
+
+
+def test_one_car_on_many_records_runs_one_shared_recursion_and_agrees_member_by_member():
+    """One car over a batch of records: the recursion of the shared system (inputs' share and
+    outputs as whole-block products) where the members' systems are one, whether the time
+    grid is shared or carried by each record; records of different time steps fall back to a
+    system per member. Each member, states, outputs and derivative, equals its own run."""
+    from bgjax._simulate import _lti
+
+    n = 4 * 250 + 117
+    car = bgjax.QuarterCar(**QC)
+    roads = [random_road(n=n, seed=s)[0] for s in range(3)]
+    other_step = random_road(n=n, dt=0.004, seed=3)[0]
+
+    def run(road):
+        out = simulate(car, road)
+        return out.states, out.outputs
+
+    def slope(road):  # the car's stiffness' tangent, shared by the members
+        def of(k):
+            return simulate(bgjax.QuarterCar(**dict(QC, k_s=k)), road).outputs
+
+        return jax.jvp(of, (jnp.asarray(QC["k_s"]),), (jnp.asarray(1.0),))[1]
+
+    calls = []
+    shared = _lti._shared_system_recursion
+
+    def counted(*args):
+        calls.append(args[1].shape[0])
+        return shared(*args)
+
+    for members in (roads, roads[:2] + [other_step]):
+        batch = jax.tree.map(lambda *x: jnp.stack(x), *members)
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(_lti, "_shared_system_recursion", counted)
+            states, outputs = jax.jit(jax.vmap(run))(batch)
+            slopes = jax.jit(jax.vmap(slope))(batch)
+            elevation_only = jax.jit(jax.vmap(lambda z: run(eqx.tree_at(
+                lambda r: r.elevation, roads[0], z))[1]))(batch.elevation)  # fmt: skip
+        for i, road in enumerate(members):
+            x, y = run(road)
+            _assert_equal_to_rounding(states[i], x)
+            _assert_equal_to_rounding(outputs[i], y)
+            _assert_equal_to_rounding(slopes[i], slope(road))
+        for i in range(2):
+            road = eqx.tree_at(lambda r: r.elevation, roads[0], members[i].elevation)
+            _assert_equal_to_rounding(elevation_only[i], run(road)[1])
+    # Traced for the batch (JAX may keep a batched trace for the second batch's shapes).
+    assert calls and set(calls) == {3}
+
+
 def test_vmap_scans_in_blocks_and_agrees_with_one_member_at_a_time():
     """Under `vmap` the exact recursion runs in blocks written in place (several blocks and
     a remainder here); each member, and its derivative, equals the unbatched run's."""

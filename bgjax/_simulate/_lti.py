@@ -158,17 +158,84 @@ def _primal_recursion(step_matrix, inputs, x0, unroll):
 
     @run.def_vmap
     def run_batched(axis_size, in_batched, step_matrix, inputs, x0):
-        axes = [0 if b else None for b in in_batched]
+        def batched(x, is_batched):
+            return x if is_batched else jnp.broadcast_to(x, (axis_size,) + x.shape)
+
+        inputs, x0 = batched(inputs, in_batched[1]), batched(x0, in_batched[2])
+        if not in_batched[0]:  # one system for the whole batch (a car over many roads)
+            return _shared_system_recursion(step_matrix, inputs, x0, unroll), (True, True, True)
         blocked = functools.partial(_plain_recursion, unroll=unroll, blocks=True)
-        out = jax.vmap(blocked, in_axes=axes)(step_matrix, inputs, x0)
-        return out, (True, True, True)
+
+        def per_member():
+            return jax.vmap(blocked)(step_matrix, inputs, x0)
+
+        def shared():
+            return _shared_system_recursion(step_matrix[0], inputs, x0, unroll)
+
+        # The members' systems are batched wherever their time grids are (each record
+        # carries its own), and equal wherever one car runs on records of one step.
+        same = jnp.all(step_matrix == step_matrix[:1])
+        return jax.lax.cond(same, shared, per_member), (True, True, True)
 
     return run(step_matrix, inputs, x0)
+
+
+def _shared_system_recursion(step_matrix, inputs, x0, unroll):
+    """The recursion of one system `S` for a batch of input records (`inputs` `(B, T, w)`,
+    `x0` `(B, n)`): `(xs (B, T, n), ys (B, T, p), x_T (B, n))`.
+
+    Block by block (`_shared_block` samples): the inputs' share of the next state, `W Γᵀ`, is
+    one matrix product for the whole block before the loop; the loop carries only
+    `x_{k+1} = x_k Φᵀ + f_k`, one `(B, n) × (n, n)` product per step; the outputs
+    `y = x Cᵀ + W Dᵀ` are one product after it. Each block's trajectories go into their place
+    of the batch-major outputs in cache. Fusing everything into one product per step, as a
+    single record does best, would here copy `[x_k, w_k]` together at every step and
+    multiply the inputs inside the loop; agrees with it to rounding."""
+    batch, n_times, _ = inputs.shape
+    n = x0.shape[1]
+    phi_t = step_matrix[:n, :n].T
+    g_t = step_matrix[:n, n:].T  # the inputs' columns, for x_{k+1}
+    c_t, d_t = step_matrix[n:, :n].T, step_matrix[n:, n:].T
+    block = max(16, min(_BLOCK, _SHARED_BLOCK_ELEMENTS // batch))
+
+    def step(x, f):
+        return x @ phi_t + f, x
+
+    def run_block(x, w):
+        length = w.shape[1]
+        forcing = jnp.einsum("blw,wn->lbn", w, g_t)  # time-major for the loop
+        x, xs = jax.lax.scan(step, x, forcing, unroll=unroll)
+        xs = jnp.moveaxis(xs, 0, 1)  # (B, length, n), in cache
+        ys = xs @ c_t + w @ d_t
+        return x, xs.reshape(batch, length, n), ys
+
+    n_blocks, rest = divmod(n_times, block)
+    xs = jnp.zeros((batch, n_times, n), x0.dtype)
+    ys = jnp.zeros((batch, n_times, c_t.shape[1]), x0.dtype)
+
+    def one_block(k, state):
+        x, xs, ys = state
+        w = jax.lax.dynamic_slice_in_dim(inputs, k * block, block, axis=1)
+        x, xs_block, ys_block = run_block(x, w)
+        xs = jax.lax.dynamic_update_slice_in_dim(xs, xs_block, k * block, axis=1)
+        ys = jax.lax.dynamic_update_slice_in_dim(ys, ys_block, k * block, axis=1)
+        return x, xs, ys
+
+    x = x0
+    if n_blocks:
+        x, xs, ys = jax.lax.fori_loop(0, n_blocks, one_block, (x0, xs, ys))
+    if rest:
+        x, xs_tail, ys_tail = run_block(x, inputs[:, n_blocks * block :])
+        xs = xs.at[:, n_blocks * block :].set(xs_tail)
+        ys = ys.at[:, n_blocks * block :].set(ys_tail)
+    return xs, ys, x
 
 
 # Samples per block of `_scan_in_blocks`: a block's inputs and outputs stay in cache, and the
 # loop over blocks is short.
 _BLOCK = 250
+# ... and of `_shared_system_recursion`, whose blocks hold the whole batch: samples × members.
+_SHARED_BLOCK_ELEMENTS = 8192
 
 
 def _scan_in_blocks(step, carry, xs, unroll, block=_BLOCK):
