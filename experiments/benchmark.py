@@ -719,12 +719,23 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
             lambda: _block(batched(car, batch)),
             pairs=config.repeats_slow,
         )
+        # What no batched route avoids and one record does not pay: the batch's trajectories
+        # in fresh memory (XLA fills each output buffer before writing it; one record's
+        # buffers are reused from the allocator, in cache). Timed alone, in turn with the
+        # batched call.
+        structure = jax.eval_shape(batched, car, batch)
+        fill = jax.jit(lambda: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), structure))
+        buffers = paired_speedup(lambda: _block(fill()), lambda: _block(batched(car, batch)),
+                                 pairs=config.repeats_slow)  # fmt: skip
         results["vmap_vs_single_paired"] = {
             **pair,
             "n_profiles": n,
             "per_profile_ratio": pair["speedup"] / n,
             "per_profile_ratio_min": pair["ratio_min"] / n,
             "per_profile_ratio_max": pair["ratio_max"] / n,
+            # the output buffers' share of the batched call (median over rounds)
+            "output_buffers_share": 1.0 / buffers["speedup"],
+            "output_buffers_per_profile_s": buffers["fast_s"] / n,
         }  # fmt: skip
 
         shifted, b_rate, d_rate = _shifted_system(a, b, c, d)
@@ -1007,7 +1018,10 @@ def markdown_table(results: dict) -> str:
         f"vmap of simulate over {vm['n_profiles']} profiles against one profile, "
         f"{vm['pairs']} alternating rounds (one batched call, {vm['inner']} single calls): "
         f"per profile {_fmt(vm['per_profile_ratio'])} x one profile (range "
-        f"{_fmt(vm['per_profile_ratio_min'])}–{_fmt(vm['per_profile_ratio_max'])}).",
+        f"{_fmt(vm['per_profile_ratio_min'])}–{_fmt(vm['per_profile_ratio_max'])}). Of the "
+        f"batched call, filling its output buffers in fresh memory alone (what one profile, "
+        f"its buffers reused in cache, does not pay) is {_fmt(100 * vm['output_buffers_share'])} % "
+        f"({_fmt(1e3 * vm['output_buffers_per_profile_s'])} ms per profile).",
         "",
         "| target | measured | status |",
         "|---|---:|---|",

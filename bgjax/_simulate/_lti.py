@@ -235,7 +235,7 @@ def _shared_system_recursion(step_matrix, inputs, x0, unroll):
 # loop over blocks is short.
 _BLOCK = 250
 # ... and of `_shared_system_recursion`, whose blocks hold the whole batch: samples × members.
-_SHARED_BLOCK_ELEMENTS = 8192
+_SHARED_BLOCK_ELEMENTS = 16384
 
 
 def _scan_in_blocks(step, carry, xs, unroll, block=_BLOCK):
