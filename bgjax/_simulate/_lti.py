@@ -184,14 +184,14 @@ def _shared_system_recursion(step_matrix, inputs, x0, unroll):
     """The recursion of one system `S` for a batch of input records (`inputs` `(B, T, w)`,
     `x0` `(B, n)`): `(xs (B, T, n), ys (B, T, p), x_T (B, n))`.
 
-    Block by block (`_shared_block` samples): the inputs' share of the next state, `W Γᵀ`, is
-    one matrix product for the whole block before the loop; the loop carries only
-    `x_{k+1} = x_k Φᵀ + f_k`, one `(B, n) × (n, n)` product per step; the outputs
-    `y = x Cᵀ + W Dᵀ` are one product after it. Each block's trajectories go into their place
-    of the batch-major outputs in cache. Fusing everything into one product per step, as a
-    single record does best, would here copy `[x_k, w_k]` together at every step and
-    multiply the inputs inside the loop; agrees with it to rounding."""
-    batch, n_times, _ = inputs.shape
+    Block by block (`_SHARED_BLOCK_ELEMENTS` samples × members per block): the inputs' share
+    of the next state, `W Γᵀ`, is one matrix product for the whole block before the loop; the
+    loop carries only `x_{k+1} = x_k Φᵀ + f_k`, one `(B, n) × (n, n)` product per step; the
+    outputs `y = x Cᵀ + W Dᵀ` are one product after it. Each block's trajectories go into
+    their place of the batch-major outputs in cache. Fusing everything into one product per
+    step, as a single record does best, would here copy `[x_k, w_k]` together at every step
+    and multiply the inputs inside the loop; agrees with it to rounding."""
+    batch = inputs.shape[0]
     n = x0.shape[1]
     phi_t = step_matrix[:n, :n].T
     g_t = step_matrix[:n, n:].T  # the inputs' columns, for x_{k+1}
@@ -202,33 +202,13 @@ def _shared_system_recursion(step_matrix, inputs, x0, unroll):
         return x @ phi_t + f, x
 
     def run_block(x, w):
-        length = w.shape[1]
         forcing = jnp.einsum("blw,wn->lbn", w, g_t)  # time-major for the loop
         x, xs = jax.lax.scan(step, x, forcing, unroll=unroll)
-        xs = jnp.moveaxis(xs, 0, 1)  # (B, length, n), in cache
-        ys = xs @ c_t + w @ d_t
-        return x, xs.reshape(batch, length, n), ys
+        xs = jnp.moveaxis(xs, 0, 1)  # (B, block, n), in cache
+        return x, (xs, xs @ c_t + w @ d_t)
 
-    n_blocks, rest = divmod(n_times, block)
-    xs = jnp.zeros((batch, n_times, n), x0.dtype)
-    ys = jnp.zeros((batch, n_times, c_t.shape[1]), x0.dtype)
-
-    def one_block(k, state):
-        x, xs, ys = state
-        w = jax.lax.dynamic_slice_in_dim(inputs, k * block, block, axis=1)
-        x, xs_block, ys_block = run_block(x, w)
-        xs = jax.lax.dynamic_update_slice_in_dim(xs, xs_block, k * block, axis=1)
-        ys = jax.lax.dynamic_update_slice_in_dim(ys, ys_block, k * block, axis=1)
-        return x, xs, ys
-
-    x = x0
-    if n_blocks:
-        x, xs, ys = jax.lax.fori_loop(0, n_blocks, one_block, (x0, xs, ys))
-    if rest:
-        x, xs_tail, ys_tail = run_block(x, inputs[:, n_blocks * block :])
-        xs = xs.at[:, n_blocks * block :].set(xs_tail)
-        ys = ys.at[:, n_blocks * block :].set(ys_tail)
-    return xs, ys, x
+    x_end, (xs, ys) = _in_blocks(run_block, x0, inputs, block, axis=1)
+    return xs, ys, x_end
 
 
 # Samples per block of `_scan_in_blocks`: a block's inputs and outputs stay in cache, and the
@@ -249,27 +229,48 @@ def _scan_in_blocks(step, carry, xs, unroll, block=_BLOCK):
     in place), so that under `vmap` only a block is reordered, in cache. Alone, it costs
     about what the plain scan costs; the results are the same bit for bit."""
     n_times = jax.tree.leaves(xs)[0].shape[0]
-    n_blocks, rest = divmod(n_times, block)
-    if n_blocks < 2:
+    if n_times < 2 * block:
         return jax.lax.scan(step, carry, xs, unroll=unroll)
-    first = jax.tree.map(lambda x: x[0], xs)
-    out_shapes = jax.eval_shape(step, carry, first)[1]
-    outs = jax.tree.map(lambda o: jnp.zeros((n_times,) + o.shape, o.dtype), out_shapes)
+    return _in_blocks(lambda c, chunk: jax.lax.scan(step, c, chunk, unroll=unroll), carry, xs,
+                      block, axis=0)  # fmt: skip
+
+
+def _in_blocks(run_block, carry, xs, block, axis):
+    """`run_block(carry, chunk) -> (carry, outs)` over consecutive blocks of `block` samples
+    of `xs` along `axis` (and the shorter rest), each block's `outs` written into its place
+    of whole-record outputs along the same axis (`dynamic_update_slice`, in place)."""
+    n_times = jax.tree.leaves(xs)[0].shape[axis]
+    n_blocks, rest = divmod(n_times, block)
+
+    def chunk(start, size):
+        return jax.tree.map(lambda x: jax.lax.slice_in_dim(x, start, start + size, axis=axis), xs)
+
+    def whole(o):  # the shape of one block's output, stretched over the record
+        shape = list(o.shape)
+        shape[axis] = n_times
+        return jnp.zeros(shape, o.dtype)
+
+    outs = jax.tree.map(whole, jax.eval_shape(run_block, carry, chunk(0, min(block, n_times)))[1])
 
     def one_block(k, state):
         carry, outs = state
-        chunk = jax.tree.map(lambda x: jax.lax.dynamic_slice_in_dim(x, k * block, block), xs)
-        carry, ys = jax.lax.scan(step, carry, chunk, unroll=unroll)
+        piece = jax.tree.map(
+            lambda x: jax.lax.dynamic_slice_in_dim(x, k * block, block, axis=axis), xs
+        )
+        carry, ys = run_block(carry, piece)
         outs = jax.tree.map(
-            lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, k * block, 0), outs, ys
+            lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, k * block, axis), outs, ys
         )
         return carry, outs
 
-    carry, outs = jax.lax.fori_loop(0, n_blocks, one_block, (carry, outs))
+    if n_blocks:
+        carry, outs = jax.lax.fori_loop(0, n_blocks, one_block, (carry, outs))
     if rest:
-        tail = jax.tree.map(lambda x: x[n_blocks * block :], xs)
-        carry, ys = jax.lax.scan(step, carry, tail, unroll=unroll)
-        outs = jax.tree.map(lambda o, y: o.at[n_blocks * block :].set(y), outs, ys)
+        carry, ys = run_block(carry, chunk(n_blocks * block, rest))
+        outs = jax.tree.map(
+            lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, n_blocks * block, axis),
+            outs, ys,
+        )  # fmt: skip
     return carry, outs
 
 
