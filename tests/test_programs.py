@@ -187,11 +187,28 @@ def test_a_new_process_loads_the_vehicle_programs_without_tracing(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
 
 
+# For a script run as a second process: every route by which a stored program could be
+# traced, lowered or compiled again fails there.
+_REFUSE_TO_COMPILE = textwrap.dedent(
+    """
+    def refuse_to_compile(programs):
+        import jax
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("traced, lowered or compiled again")
+
+        programs._StoredJit._export = refuse
+        jax.export.deserialize = refuse
+        jax.stages.Lowered.compile = refuse
+    """
+)
+
+
 def test_a_new_process_runs_the_kept_executable_of_a_program_with_lapack_kernels(tmp_path):
     """On the CPU the compiled executable is kept: a second process runs it without tracing,
     lowering or compiling (each is made to fail there), including the LAPACK kernels a
     linear solve, a QR solve and an eigenvalue problem call, and agrees bit for bit."""
-    script = textwrap.dedent(
+    script = _REFUSE_TO_COMPILE + textwrap.dedent(
         """
         import sys
         import jax
@@ -209,11 +226,7 @@ def test_a_new_process_runs_the_kept_executable_of_a_program_with_lapack_kernels
 
         bgjax.enable_program_store(sys.argv[1])
         if sys.argv[2] == "load":
-            def refuse(*args, **kwargs):
-                raise AssertionError("traced, lowered or compiled again")
-            _programs._StoredJit._export = refuse
-            jax.export.deserialize = refuse
-            jax.stages.Lowered.compile = refuse
+            refuse_to_compile(_programs)
         rng = np.random.default_rng(0)
         a = jnp.asarray(rng.normal(size=(5, 5)) + 5.0 * np.eye(5))
         out = kernels(a, jnp.arange(5.0))
@@ -235,7 +248,7 @@ def test_an_executable_kept_after_a_compilation_cache_hit_runs(tmp_path):
     """A program kept again (here: under another key, as after an edit to bgjax) whose compiled
     code the compilation cache already holds: the executable kept is a fresh compilation, and
     a later process runs it without lowering or compiling."""
-    script = textwrap.dedent(
+    script = _REFUSE_TO_COMPILE + textwrap.dedent(
         """
         import sys
         import jax
@@ -256,11 +269,7 @@ def test_an_executable_kept_after_a_compilation_cache_hit_runs(tmp_path):
         _programs._environment_fingerprint()
         _programs._fingerprint = sys.argv[2]  # as bgjax's source would
         if sys.argv[3] == "load":
-            def refuse(*args, **kwargs):
-                raise AssertionError("traced, lowered or compiled again")
-            _programs._StoredJit._export = refuse
-            jax.export.deserialize = refuse
-            jax.stages.Lowered.compile = refuse
+            refuse_to_compile(_programs)
         np.save(sys.argv[4], fused(jnp.linspace(1.0, 2.0, 5)))
         """
     )
