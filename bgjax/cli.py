@@ -4,6 +4,7 @@ import argparse
 import contextlib
 import os
 import sys
+import typing
 
 import numpy as np
 
@@ -864,11 +865,30 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message} (see {self.prog} --help)\n")
 
 
-def run() -> int:
+def run() -> typing.NoReturn:
     """The `bgjax` program (the console script and `python -m bgjax`): the process-wide
-    settings of [`configure_process`][], then [`main`][]."""
+    settings of [`configure_process`][], then [`main`][], then a prompt exit (`_exit`)."""
     configure_process()
-    return main()
+    _exit(main())
+
+
+def _exit(code: int) -> typing.NoReturn:
+    """End the process once its work is done: flush the standard streams, run the `atexit`
+    handlers (JAX's among them), then leave without the interpreter's finalisation.
+
+    That finalisation frees every object one by one and runs the XLA client's destructors:
+    about 0.5 s after a fit, a tenth of a second run, for memory the operating system takes
+    back at once (as compilers leave their memory unfreed at exit). Every file the command
+    writes is closed before `main` returns."""
+    import atexit
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: what it held is lost either way
+            code = code or 1
+    atexit._run_exitfuncs()
+    os._exit(code)
 
 
 def configure_process(cache_dir: str | None = None) -> str | None:

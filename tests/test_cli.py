@@ -297,3 +297,36 @@ def test_a_second_run_loads_the_traced_programs_and_prints_the_same(tmp_path):
     assert any(name.startswith("_kinematic_checks-") for name in stored), sorted(stored)
     assert run().stdout == first
     assert {p.name: p.stat().st_mtime_ns for p in programs.glob("*.bin")} == stored
+
+
+def test_the_program_exits_with_its_output_flushed_and_its_exit_handlers_run(tmp_path):
+    """`run` leaves without the interpreter's finalisation: what it printed arrives whole
+    through a pipe, `atexit` handlers still run, and the exit status is `main`'s."""
+    import subprocess
+    import sys
+
+    script = (
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('handler ran', file=sys.stderr))\n"
+        "from bgjax.cli import run\n"
+        "sys.argv = ['bgjax'] + sys.argv[1:]\n"
+        "run()\n"
+        "print('not reached', file=sys.stderr)\n"
+    )
+    env = dict(os.environ, BGJAX_CACHE_DIR="off")
+    env.pop("PYTHONUNBUFFERED", None)  # block-buffered, as a user's pipe is
+
+    def program(*args):
+        return subprocess.run([sys.executable, "-c", script, *args], env=env,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+
+    done = program("vehicle", "--model", "full-car")
+    assert done.returncode == 0, done.stderr
+    template = json.loads(done.stdout)  # the whole template, not a truncated buffer
+    assert template["model"] == "FullCar" and "m_s" in template["parameters"]
+    assert done.stderr.splitlines() == ["handler ran"]
+    failed = program("fit", str(tmp_path / "absent.csv"))
+    assert failed.returncode == 2
+    assert failed.stderr.splitlines()[0].startswith("error: ")
+    assert failed.stderr.splitlines()[-1] == "handler ran"
+    assert "not reached" not in failed.stderr
