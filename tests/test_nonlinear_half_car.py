@@ -197,20 +197,16 @@ def test_tangent_is_the_linear_half_car_for_a_vertical_damper_and_the_small_inpu
     a, b = car.tangent_state_space()
     assert np.max(np.abs(np.asarray(a - car.linearised().state_space()[0]))) > 1.0
     road = cosine_road(1e-3)
-    u = np.concatenate(
-        [np.zeros((road.ts.shape[0], 4)), road.elevation, road.elevation_rate], axis=1
-    )
-    u_end = u.copy()
-    u_end[:-1, 4:6] = u[1:, 4:6]  # z0 at each interval's end; its slope stays
+    forces = jnp.zeros((road.ts.shape[0], 4))
     xs, _, ok = simulate_lti(
         a,
         b,
         jnp.zeros((1, 8)),
         jnp.zeros((1, 8)),
         road.ts,
-        jnp.asarray(u),
-        jnp.asarray(u_end),
+        (forces, road.elevation, road.elevation_rate),
         X_REST,
+        held=(False, False, True),  # z0 piecewise linear; its slope held over each interval
     )
     nonlinear = simulate(car, road, X_REST)
     scale = np.max(np.abs(np.asarray(xs)), axis=0)

@@ -320,7 +320,7 @@ def test_one_car_on_many_records_runs_one_shared_recursion_and_agrees_member_by_
     shared = _lti._shared_system_recursion
 
     def counted(*args):
-        calls.append(args[1].shape[0])
+        calls.append(args[1][0].shape[0])  # the members of the first input part
         return shared(*args)
 
     for members in (roads, roads[:2] + [other_step]):
@@ -341,6 +341,59 @@ def test_one_car_on_many_records_runs_one_shared_recursion_and_agrees_member_by_
             _assert_equal_to_rounding(elevation_only[i], run(road)[1])
     # Traced for the batch (JAX may keep a batched trace for the second batch's shapes).
     assert calls and set(calls) == {3}
+
+
+def test_the_shared_recursion_reads_its_inputs_block_by_block_as_a_plain_loop_would():
+    """The batch's shared recursion assembles each block's input rows from the parts (each
+    part at sample k, then the piecewise-linear ones at k + 1, the last sample repeated) in
+    cache; against a plain numpy loop over the stacked rows, for records shorter than a
+    block, ending one sample after a block, on a block boundary, and in between."""
+    from bgjax._simulate import _lti
+
+    rng = np.random.default_rng(7)
+    n_x, n_y, widths, next_parts = 3, 2, (2, 1, 2), (0, 2)
+    n_w = sum(widths) + sum(widths[j] for j in next_parts)
+    phi = 0.9 * np.linalg.qr(rng.normal(size=(n_x, n_x)))[0]  # stable: |eigenvalues| 0.9
+    step_matrix = np.block([[phi, rng.normal(size=(n_x, n_w))],
+                            [rng.normal(size=(n_y, n_x + n_w))]])  # fmt: skip
+    batch = 3
+    block = max(16, min(_lti._BLOCK, _lti._SHARED_BLOCK_ELEMENTS // batch))
+    for n_times in (40, block + 1, 2 * block, 2 * block + 1, 3 * block + 17):
+        parts = [rng.normal(size=(batch, n_times, w)) for w in widths]
+        x0 = rng.normal(size=(batch, n_x))
+        xs, ys, x_end = _lti._shared_system_recursion(
+            jnp.asarray(step_matrix), tuple(map(jnp.asarray, parts)), jnp.asarray(x0), 1,
+            next_parts,
+        )  # fmt: skip
+        for b in range(batch):
+            after = [np.concatenate([parts[j][b, 1:], parts[j][b, -1:]]) for j in next_parts]
+            rows = np.concatenate([p[b] for p in parts] + after, axis=1)
+            x, x_ref, y_ref = x0[b], [], []
+            for w in rows:
+                r = step_matrix @ np.concatenate([x, w])
+                x_ref.append(x)
+                y_ref.append(r[n_x:])
+                x = r[:n_x]
+            np.testing.assert_allclose(xs[b], np.array(x_ref), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(ys[b], np.array(y_ref), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(x_end[b], x, rtol=1e-12, atol=1e-12)
+
+
+def test_one_car_on_many_roads_with_shared_forces_agrees_member_by_member():
+    """Forces shared by the members (unbatched) beside batched roads: the shared recursion
+    takes the forces as a part of every member."""
+    n = 2 * 250 + 3
+    car = bgjax.QuarterCar(**QC)
+    roads = [random_road(n=n, seed=s)[0] for s in range(2)]
+    forces = np.random.default_rng(1).normal(scale=50.0, size=(n, 2))
+
+    def run(road):
+        return simulate(car, road, forces=forces).outputs
+
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *roads)
+    outputs = jax.jit(jax.vmap(run))(batch)
+    for i, road in enumerate(roads):
+        _assert_equal_to_rounding(outputs[i], run(road))
 
 
 def test_vmap_scans_in_blocks_and_agrees_with_one_member_at_a_time():

@@ -21,6 +21,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._types import Array, ArrayLike, Bool, Float, as_float
 
@@ -68,9 +69,10 @@ class SimulationResult(eqx.Module):
         return self.outputs[..., self.output_names.index(name)]
 
 
-def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoint_segment):
+def _exact_scan(phi, g_now, g_next, c, d, parts, next_parts, x0, unroll, checkpoint_segment):
     """One sequential pass of the exact recursion, the input projection and the outputs in a
-    single product per step, `[x_{k+1}; y_k] = [[Φ, Γ₁−Γ₂, Γ₂], [C, D, 0]] [x_k; u⁺_k; u⁻_k]`.
+    single product per step, `[x_{k+1}; y_k] = [[Φ, G₀, G₁], [C, D, 0]] [x_k; u_k; u'_{k+1}]`
+    (`u` the concatenated `parts`, `u'` those of `next_parts`, see `_stacked_inputs`).
     Measured on a CPU, this beats both a separate skinny product over the whole record
     (`(T, m) @ (m, n)`, slow in XLA) and several small products per step (each a kernel
     launch). Returns `(x_k, y_k)` for `k = 0..T−1` and the state after the last step;
@@ -82,16 +84,15 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
     n = x0.shape[0]
     step_matrix = jnp.concatenate(
         [
-            jnp.concatenate([phi, g_start, g_end], axis=1),
-            jnp.concatenate([c, d, jnp.zeros_like(d)], axis=1),
+            jnp.concatenate([phi, g_now, g_next], axis=1),
+            jnp.concatenate([c, d, jnp.zeros((c.shape[0], g_next.shape[1]), c.dtype)], axis=1),
         ],
         axis=0,
     )
-    inputs = jnp.concatenate([u_start, u_end], axis=-1)
-    step = _step_function(step_matrix, n)
-
     if checkpoint_segment is None:
-        return _recursion(step_matrix, inputs, x0, unroll)
+        return _recursion(step_matrix, parts, x0, unroll, next_parts)
+    inputs = _stacked_inputs(parts, next_parts)
+    step = _step_function(step_matrix, n)
     n_times, width = inputs.shape
     length = int(checkpoint_segment)
     if length < 1:
@@ -113,6 +114,23 @@ def _exact_scan(phi, g_start, g_end, c, d, u_start, u_end, x0, unroll, checkpoin
     return xs, ys, x_end
 
 
+def _next_sample(p, axis=0):
+    """`p` one sample on, its last sample repeated (the end of the last interval)."""
+    n = p.shape[axis]
+    return jnp.concatenate(
+        [jax.lax.slice_in_dim(p, 1, n, axis=axis), jax.lax.slice_in_dim(p, n - 1, n, axis=axis)],
+        axis=axis,
+    )
+
+
+def _stacked_inputs(parts, next_parts, axis=0):
+    """The recursion's input rows `w_k = [u_k, u'_{k+1}]`: every part at sample `k`, then the
+    parts numbered in `next_parts` at sample `k + 1` (the last sample repeated at the end)."""
+    return jnp.concatenate(
+        list(parts) + [_next_sample(parts[j], axis) for j in next_parts], axis=-1
+    )
+
+
 def _step_function(step_matrix, n):
     """The scan step `(x_k, w_k) -> (x_{k+1}, (x_k, y_k))` of `[x_{k+1}; y_k] = S [x_k; w_k]`
     (`n` states), as a row-vector product `z Sᵀ`: under vmap the batch stacks as rows, one
@@ -126,9 +144,12 @@ def _step_function(step_matrix, n):
     return step
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def _recursion(step_matrix, inputs, x0, unroll):
-    """`[x_{k+1}; y_k] = S [x_k; w_k]` for the rows `w_k` of `inputs`: `(x_k, y_k, x_T)`.
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4))
+def _recursion(step_matrix, parts, x0, unroll, next_parts):
+    """`[x_{k+1}; y_k] = S [x_k; w_k]` for the input rows `w_k` of
+    `_stacked_inputs(parts, next_parts)`: `(x_k, y_k, x_T)`. The rows are formed where they
+    are used: a whole-record array for one record (small, in cache); block by block for a
+    batch that shares one system, whose stacked inputs would be the size of its outputs.
 
     Its derivative (the rule below) moves everything that is not the recursion itself out of
     the loop: the tangent is `ẋ_{k+1} = Φ ẋ_k + f_k` with the forcing `f = Z Ṡᵀ + Ẇ S_wᵀ`
@@ -136,7 +157,7 @@ def _recursion(step_matrix, inputs, x0, unroll):
     that linear recursion into a backward scan of `Φᵀ` alone. Differentiating the scan
     directly would instead accumulate `Ṡ`'s cotangent as an outer product inside every
     step, several times the cost of the forward pass."""
-    return _primal_recursion(step_matrix, inputs, x0, unroll)
+    return _primal_recursion(step_matrix, parts, x0, unroll, next_parts)
 
 
 def _plain_recursion(step_matrix, inputs, x0, unroll, blocks=False):
@@ -148,55 +169,72 @@ def _plain_recursion(step_matrix, inputs, x0, unroll, blocks=False):
     return xs, ys, x_end
 
 
-def _primal_recursion(step_matrix, inputs, x0, unroll):
+def _primal_recursion(step_matrix, parts, x0, unroll, next_parts):
     """The recursion alone: one plain scan; under `vmap`, scanned in blocks (see
     `_scan_in_blocks`: a batch's trajectories come out in place instead of transposed)."""
 
     @jax.custom_batching.custom_vmap
-    def run(step_matrix, inputs, x0):
-        return _plain_recursion(step_matrix, inputs, x0, unroll)
+    def run(step_matrix, parts, x0):
+        return _plain_recursion(step_matrix, _stacked_inputs(parts, next_parts), x0, unroll)
 
     @run.def_vmap
-    def run_batched(axis_size, in_batched, step_matrix, inputs, x0):
+    def run_batched(axis_size, in_batched, step_matrix, parts, x0):
         def batched(x, is_batched):
             return x if is_batched else jnp.broadcast_to(x, (axis_size,) + x.shape)
 
-        inputs, x0 = batched(inputs, in_batched[1]), batched(x0, in_batched[2])
+        parts = tuple(batched(p, b) for p, b in zip(parts, in_batched[1]))
+        x0 = batched(x0, in_batched[2])
+        out_batched = (True, True, True)
         if not in_batched[0]:  # one system for the whole batch (a car over many roads)
-            return _shared_system_recursion(step_matrix, inputs, x0, unroll), (True, True, True)
-        blocked = functools.partial(_plain_recursion, unroll=unroll, blocks=True)
+            return _shared_system_recursion(step_matrix, parts, x0, unroll, next_parts), out_batched
 
         def per_member():
-            return jax.vmap(blocked)(step_matrix, inputs, x0)
+            def one(step_matrix, parts, x0):
+                inputs = _stacked_inputs(parts, next_parts)
+                return _plain_recursion(step_matrix, inputs, x0, unroll, blocks=True)
+
+            return jax.vmap(one)(step_matrix, parts, x0)
 
         def shared():
-            return _shared_system_recursion(step_matrix[0], inputs, x0, unroll)
+            return _shared_system_recursion(step_matrix[0], parts, x0, unroll, next_parts)
 
         # The members' systems are batched wherever their time grids are (each record
         # carries its own), and equal wherever one car runs on records of one step.
         same = jnp.all(step_matrix == step_matrix[:1])
-        return jax.lax.cond(same, shared, per_member), (True, True, True)
+        return jax.lax.cond(same, shared, per_member), out_batched
 
-    return run(step_matrix, inputs, x0)
+    return run(step_matrix, parts, x0)
 
 
-def _shared_system_recursion(step_matrix, inputs, x0, unroll):
-    """The recursion of one system `S` for a batch of input records (`inputs` `(B, T, w)`,
-    `x0` `(B, n)`): `(xs (B, T, n), ys (B, T, p), x_T (B, n))`.
+def _shared_system_recursion(step_matrix, parts, x0, unroll, next_parts):
+    """The recursion of one system `S` for a batch of input records (`parts` each
+    `(B, T, m_i)`, `x0` `(B, n)`): `(xs (B, T, n), ys (B, T, p), x_T (B, n))`.
 
-    Block by block (`_SHARED_BLOCK_ELEMENTS` samples × members per block): the inputs' share
-    of the next state, `W Γᵀ`, is one matrix product for the whole block before the loop; the
-    loop carries only `x_{k+1} = x_k Φᵀ + f_k`, one `(B, n) × (n, n)` product per step; the
-    outputs `y = x Cᵀ + W Dᵀ` are one product after it. Each block's trajectories go into
-    their place of the batch-major outputs in cache. Fusing everything into one product per
-    step, as a single record does best, would here copy `[x_k, w_k]` together at every step
-    and multiply the inputs inside the loop; agrees with it to rounding."""
-    batch = inputs.shape[0]
+    Block by block (`_SHARED_BLOCK_ELEMENTS` samples × members per block): the block's input
+    rows are assembled from the parts in cache (stacked for the whole batch they would be a
+    copy of the size of its outputs, in fresh memory); their share of the next state, `W Γᵀ`,
+    is one matrix product for the whole block before the loop; the loop carries only
+    `x_{k+1} = x_k Φᵀ + f_k`, one `(B, n) × (n, n)` product per step; the outputs
+    `y = x Cᵀ + W Dᵀ` are one product after it. Each block's trajectories go into their
+    place of the batch-major outputs in cache. Fusing everything into one product per step,
+    as a single record does best, would here copy `[x_k, w_k]` together at every step and
+    multiply the inputs inside the loop; agrees with it to rounding."""
+    batch, n_times = parts[0].shape[:2]
     n = x0.shape[1]
     phi_t = step_matrix[:n, :n].T
     g_t = step_matrix[:n, n:].T  # the inputs' columns, for x_{k+1}
     c_t, d_t = step_matrix[n:, :n].T, step_matrix[n:, n:].T
     block = max(16, min(_BLOCK, _SHARED_BLOCK_ELEMENTS // batch))
+
+    def read(start, size):  # the block's input rows (B, size, w)
+        now = [jax.lax.dynamic_slice_in_dim(p, start, size, axis=1) for p in parts]
+        if isinstance(start, int) and start + size == n_times:  # the record's end
+            after = [_next_sample(jax.lax.slice_in_dim(parts[j], start, n_times, axis=1), 1)
+                     for j in next_parts]  # fmt: skip
+        else:  # a block before the last sample: its next samples lie in the record
+            after = [jax.lax.dynamic_slice_in_dim(parts[j], start + 1, size, axis=1)
+                     for j in next_parts]  # fmt: skip
+        return jnp.concatenate(now + after, axis=-1)
 
     def step(x, f):
         return x @ phi_t + f, x
@@ -207,7 +245,7 @@ def _shared_system_recursion(step_matrix, inputs, x0, unroll):
         xs = jnp.moveaxis(xs, 0, 1)  # (B, block, n), in cache
         return x, (xs, xs @ c_t + w @ d_t)
 
-    x_end, (xs, ys) = _in_blocks(run_block, x0, inputs, block, axis=1)
+    x_end, (xs, ys) = _in_blocks(run_block, x0, read, n_times, block, axis=1)
     return xs, ys, x_end
 
 
@@ -231,33 +269,34 @@ def _scan_in_blocks(step, carry, xs, unroll, block=_BLOCK):
     n_times = jax.tree.leaves(xs)[0].shape[0]
     if n_times < 2 * block:
         return jax.lax.scan(step, carry, xs, unroll=unroll)
-    return _in_blocks(lambda c, chunk: jax.lax.scan(step, c, chunk, unroll=unroll), carry, xs,
-                      block, axis=0)  # fmt: skip
+
+    def read(start, size):
+        return jax.tree.map(lambda x: jax.lax.dynamic_slice_in_dim(x, start, size), xs)
+
+    return _in_blocks(lambda c, chunk: jax.lax.scan(step, c, chunk, unroll=unroll), carry, read,
+                      n_times, block, axis=0)  # fmt: skip
 
 
-def _in_blocks(run_block, carry, xs, block, axis):
-    """`run_block(carry, chunk) -> (carry, outs)` over consecutive blocks of `block` samples
-    of `xs` along `axis` (and the shorter rest), each block's `outs` written into its place
-    of whole-record outputs along the same axis (`dynamic_update_slice`, in place)."""
-    n_times = jax.tree.leaves(xs)[0].shape[axis]
-    n_blocks, rest = divmod(n_times, block)
-
-    def chunk(start, size):
-        return jax.tree.map(lambda x: jax.lax.slice_in_dim(x, start, start + size, axis=axis), xs)
+def _in_blocks(run_block, carry, read, n_times, block, axis):
+    """`run_block(carry, read(start, size)) -> (carry, outs)` over consecutive blocks of
+    `block` samples (a traced `start`) and the rest of the record after them (a Python
+    `start`, `1 <= size <= block`: every block inside the loop ends before the last sample),
+    each block's `outs` written into its place of whole-record outputs along `axis`
+    (`dynamic_update_slice`, in place)."""
+    n_blocks = (n_times - 1) // block
+    rest = n_times - n_blocks * block
 
     def whole(o):  # the shape of one block's output, stretched over the record
         shape = list(o.shape)
         shape[axis] = n_times
         return jnp.zeros(shape, o.dtype)
 
-    outs = jax.tree.map(whole, jax.eval_shape(run_block, carry, chunk(0, min(block, n_times)))[1])
+    first = (lambda: read(0, block)) if n_blocks else (lambda: read(0, rest))
+    outs = jax.tree.map(whole, jax.eval_shape(lambda c: run_block(c, first()), carry)[1])
 
     def one_block(k, state):
         carry, outs = state
-        piece = jax.tree.map(
-            lambda x: jax.lax.dynamic_slice_in_dim(x, k * block, block, axis=axis), xs
-        )
-        carry, ys = run_block(carry, piece)
+        carry, ys = run_block(carry, read(k * block, block))
         outs = jax.tree.map(
             lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, k * block, axis), outs, ys
         )
@@ -265,21 +304,20 @@ def _in_blocks(run_block, carry, xs, block, axis):
 
     if n_blocks:
         carry, outs = jax.lax.fori_loop(0, n_blocks, one_block, (carry, outs))
-    if rest:
-        carry, ys = run_block(carry, chunk(n_blocks * block, rest))
-        outs = jax.tree.map(
-            lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, n_blocks * block, axis),
-            outs, ys,
-        )  # fmt: skip
+    carry, ys = run_block(carry, read(n_blocks * block, rest))
+    outs = jax.tree.map(
+        lambda o, y: jax.lax.dynamic_update_slice_in_dim(o, y, n_blocks * block, axis), outs, ys
+    )
     return carry, outs
 
 
 @_recursion.defjvp
-def _recursion_jvp(unroll, primals, tangents):
-    step_matrix, inputs, x0 = primals
-    d_step_matrix, d_inputs, dx0 = tangents
+def _recursion_jvp(unroll, next_parts, primals, tangents):
+    step_matrix, parts, x0 = primals
+    d_step_matrix, d_parts, dx0 = tangents
     n = x0.shape[0]
-    xs, ys, x_end = _recursion(step_matrix, inputs, x0, unroll)
+    xs, ys, x_end = _recursion(step_matrix, parts, x0, unroll, next_parts)
+    inputs, d_inputs = _stacked_inputs(parts, next_parts), _stacked_inputs(d_parts, next_parts)
     z = jnp.concatenate([xs, inputs], axis=1)
     forcing = z @ d_step_matrix.T + d_inputs @ step_matrix[:, n:].T
     phi, c = step_matrix[:n, :n], step_matrix[n:, :n]
@@ -390,10 +428,10 @@ def simulate_lti(
     c: Float[Array, "p n"],
     d: Float[Array, "p m"],
     ts: Float[Array, " T"],
-    u_start: Float[Array, "T m"],
-    u_end: Float[Array, "T m"],
+    inputs: tuple[Float[Array, "T _"], ...],
     x0: Float[Array, " n"],
     *,
+    held: tuple[bool, ...],
     method: Literal["exact", "diffrax"] = "exact",
     scan: Literal["scan", "associative"] = "scan",
     solver: diffrax.AbstractSolver | None = None,
@@ -407,31 +445,48 @@ def simulate_lti(
 ) -> tuple[Float[Array, "T n"], Float[Array, "T p"], Bool[Array, ""]]:
     """Simulate `ẋ = A x + B u`, `y = C x + D u` on the uniform grid `ts`.
 
-    `u_start[k]` is the input at the start of interval `[ts[k], ts[k+1]]` and `u_end[k]` its
-    limit at the end (equal wherever the input is continuous); outputs use `u_start`.
+    `u` is the concatenation of the `inputs`' columns, each part sampled on `ts`: a part
+    whose `held` flag is false is piecewise linear between its samples (it reaches the next
+    sample at the end of each interval, e.g. the road elevation), one whose flag is true is
+    held over each interval (e.g. the elevation's slope). Outputs use the samples.
     `unroll` is passed to `lax.scan` on the exact path (more unrolling: fewer loop
     iterations, longer compiles); `checkpoint_segment` (exact path) trades one extra forward
     pass for reverse-mode memory on long records, see [`bgjax.simulate`][].
 
     **Returns:** `(states, outputs, success)`.
     """
+    inputs = tuple(inputs)
+    if len(held) != len(inputs):
+        raise ValueError(f"held has {len(held)} flags for {len(inputs)} input parts")
+    next_parts = tuple(i for i, h in enumerate(held) if not h)
     h = ts[1] - ts[0]
     if method == "exact":
         phi, g1, g2 = foh_discretisation(a, b, h)
-        # Γ₁ u⁺ + Γ₂ (u⁻ − u⁺) = (Γ₁ − Γ₂) u⁺ + Γ₂ u⁻.
+        # Γ₁ u⁺_k + Γ₂ (u⁻_{k+1} − u⁺_k): a piecewise-linear part (u⁻_{k+1} = u_{k+1}) takes
+        # Γ₁ − Γ₂ on its sample and Γ₂ on the next one; a held part (u⁻_{k+1} = u_k), Γ₁.
+        bounds = np.cumsum([0] + [p.shape[-1] for p in inputs])
+        linear = np.concatenate([np.full(p.shape[-1], not f) for p, f in zip(inputs, held)])
+        g_now = g1 - g2 * linear[None, :].astype(g2.dtype)
+        g_next = jnp.concatenate(
+            [g2[:, bounds[j] : bounds[j + 1]] for j in next_parts], axis=1
+        ) if next_parts else g2[:, :0]  # fmt: skip
         if scan == "scan":
             xs, ys, x_end = _exact_scan(
-                phi, g1 - g2, g2, c, d, u_start, u_end, x0, unroll, checkpoint_segment
+                phi, g_now, g_next, c, d, inputs, next_parts, x0, unroll, checkpoint_segment
             )
         elif scan == "associative":
-            forcing = u_start[:-1] @ (g1 - g2).T + u_end[:-1] @ g2.T
+            w = _stacked_inputs(inputs, next_parts)
+            forcing = w[:-1] @ jnp.concatenate([g_now, g_next], axis=1).T
             xs = _associative_scan(phi, forcing, x0)
-            ys = xs @ c.T + u_start @ d.T
+            ys = xs @ c.T + w[:, : bounds[-1]] @ d.T
             x_end = xs[-1]
         else:
             raise ValueError(f"unknown scan {scan!r}; use 'scan' or 'associative'")
         success = jnp.asarray(True)
     elif method == "diffrax":
+        u_start = jnp.concatenate(inputs, axis=-1)
+        u_end = jnp.concatenate([p if f else _next_sample(p) for p, f in zip(inputs, held)],
+                                axis=-1)  # fmt: skip
         u_of_t = piecewise_linear_input(ts, u_start, u_end)
 
         def vector_field(t, x, args):

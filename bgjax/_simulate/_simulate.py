@@ -152,18 +152,15 @@ def _simulate(
         if f.shape != (n_t, n_f):
             raise ValueError(f"forces must have shape ({n_t}, {n_f}), got {f.shape}")
     z0, slope = road.elevation, road.elevation_rate
-    # At the end of interval k: the next samples of F and z0, the interval's own slope.
-    z_next = jnp.concatenate([z0[1:], z0[-1:]], axis=0)
+    # Forces and elevation are piecewise linear between their samples; the slope is held
+    # over each interval.
     if forces is None:
         # No force input: drop its (zero) columns rather than carry them through the solve.
         b_used, d_used = b[:, n_f:], d[:, n_f:]
-        u_start = jnp.concatenate([z0, slope], axis=1)
-        u_end = jnp.concatenate([z_next, slope], axis=1)
+        parts, held = (z0, slope), (False, True)
     else:
         b_used, d_used = b, d
-        f_next = jnp.concatenate([f[1:], f[-1:]], axis=0)
-        u_start = jnp.concatenate([f, z0, slope], axis=1)
-        u_end = jnp.concatenate([f_next, z_next, slope], axis=1)
+        parts, held = (f, z0, slope), (False, False, True)
     if initial_state is None:
         m, _, k = lm.mbk()
         e, k_road, _ = lm.input_matrices()
@@ -176,7 +173,7 @@ def _simulate(
     if method == "auto":
         method = "exact"
     xs, ys, success = simulate_lti(
-        a, b_used, c, d_used, road.ts, u_start, u_end, x0,
+        a, b_used, c, d_used, road.ts, parts, x0, held=held,
         method=method, scan=scan, solver=solver, rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=adjoint, checkpoint_segment=checkpoint_segment,
     )  # fmt: skip
