@@ -384,3 +384,33 @@ def test_optimistix_verdicts_map_to_result_codes():
     for name, code in expected.items():
         assert from_optimistix(getattr(optx.RESULTS, name)) is bgjax.RESULTS(code)
     assert str(bgjax.RESULTS.max_steps_reached) == "max_steps_reached"
+
+
+@pytest.mark.parametrize("n_channels", [1, 7])
+def test_the_channels_figure_title_clears_its_column_titles(tmp_path, monkeypatch, n_channels):
+    """The report's channels figure, short (one channel) or tall (seven): the figure's title
+    overlaps none of the columns' titles."""
+    from types import SimpleNamespace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bgjax._identify import _report
+
+    t = np.arange(4001) * 0.005
+    measured = np.random.default_rng(0).normal(size=(t.size, n_channels))
+    run = SimpleNamespace(ts=t, measured=measured, channels=[f"c{i}" for i in range(n_channels)],
+                          units=["m"] * n_channels, name="run")  # fmt: skip
+    figures = []
+    monkeypatch.setattr(plt, "close", figures.append)  # keep the figure to measure it
+    _report._channels_plot(tmp_path, run, 0.9 * measured, plt)
+    (fig,) = figures
+    renderer = fig.canvas.get_renderer()
+    title = fig._suptitle.get_window_extent(renderer)
+    titles = [ax.title.get_window_extent(renderer) for ax in fig.axes if ax.get_title()]
+    assert len(titles) == 3
+    assert not any(title.overlaps(box) for box in titles)
+    monkeypatch.undo()
+    plt.close(fig)

@@ -223,6 +223,12 @@ def _margins(fig, *, left=0.85, right=0.15, bottom=0.5, top=0.45, hspace=0.25, w
                         hspace=hspace, wspace=wspace)  # fmt: skip
 
 
+def _suptitle(fig, text: str, **kwargs) -> None:
+    """The figure's title 0.1 inch below its top edge: at matplotlib's default height (2 % of
+    the figure) a tall figure's title comes down onto its top row's titles."""
+    fig.suptitle(text, y=1 - 0.1 / fig.get_size_inches()[1], va="top", **kwargs)
+
+
 def _plots(folder: Path, result, runs, simulated):
     import matplotlib
 
@@ -325,7 +331,8 @@ def _draw_road(folder: Path, name: str, e, plt) -> None:
     for col in range(len(windows)):
         axes[-1, col].set_xlabel("time [s]")
     _few_ticks(axes)
-    fig.suptitle(
+    _suptitle(
+        fig,
         f"{name}: road estimated from the ride data (not measured), relative to its mean; "
         f"ISO 8608 class {e.road_class}",
         fontsize=9,
@@ -370,7 +377,7 @@ def _draw_channels(folder: Path, run, sim: np.ndarray, plt) -> None:
     for col in range(len(windows)):
         axes[-1, col].set_xlabel("time [s]")
     _few_ticks(axes)
-    fig.suptitle(f"{run.name}: measured vs fitted model, and the residual")
+    _suptitle(fig, f"{run.name}: measured vs fitted model, and the residual")
     _margins(fig, top=0.6, hspace=0.15)
     fig.savefig(folder / f"{run.name}_channels.png", dpi=100)
     plt.close(fig)
