@@ -166,10 +166,10 @@ if _typing.TYPE_CHECKING:
         foh_discretisation as foh_discretisation,
         ride_metrics as ride_metrics,
         simulate as simulate,
-        simulate_nonlinear as simulate_nonlinear,
         stack_profiles as stack_profiles,
         sweep as sweep,
     )
+    from ._simulate._nonlinear import simulate_nonlinear as simulate_nonlinear
 
 
 def _export_table() -> dict[str, str]:

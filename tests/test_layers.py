@@ -2,6 +2,7 @@
 identification both build on simulation and the parameter space, and not on each other)."""
 
 import ast
+import os
 import subprocess
 import sys
 import textwrap
@@ -91,3 +92,32 @@ def test_each_name_is_imported_on_first_use():
     namespace = {}
     exec("from bgjax import *", namespace)
     assert {"simulate", "fit", "SwingAxle", "RESULTS"} <= set(namespace)
+
+
+def test_the_exact_path_and_the_fit_of_a_linear_model_do_not_import_diffrax():
+    """diffrax is imported where it integrates (the nonlinear-geometry half car,
+    `method="diffrax"`), not by the exact simulation, the sweep, the design or the fit's
+    options for a linear model."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import numpy as np
+        import bgjax
+        car = bgjax.QuarterCar(m_s=300.0, m_u=40.0, k_s=2e4, b_s=1500.0, k_t=2e5, b_t=0.0)
+        road = bgjax.wheel_inputs(bgjax.RoadProfile(0.0, 0.1, np.linspace(0.0, 0.01, 101)),
+                                  10.0, layout="quarter_car")
+        bgjax.simulate(car, road).outputs.block_until_ready()
+        bgjax.fit, bgjax.sweep, bgjax.write_fit_report, bgjax.load_ride_data, bgjax.design
+        from bgjax._identify._residuals import forward_mode_adjoint
+        forward_mode_adjoint(car, {})  # the fit's options for a linear model
+        print("diffrax" in sys.modules)
+        bgjax.simulate(car, road, method="diffrax").outputs.block_until_ready()
+        print("diffrax" in sys.modules)
+        """
+    )
+    env = dict(os.environ, BGJAX_CACHE_DIR="off")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, check=True, env=env)  # fmt: skip
+    assert done.stdout.split() == ["False", "True"], done.stderr

@@ -41,7 +41,6 @@ from .._parameters import ParameterSpace
 from .._programs import stored_eval_shape, stored_jit
 from .._results import RESULTS, from_optimistix
 from .._simulate import linear_model_of
-from .._simulate._nonlinear import simulate_nonlinear
 from ._data import RideRun
 from ._residuals import (
     FitProblem,
@@ -351,7 +350,7 @@ def fit(
     weights = dict(weights or {})
     options = dict(simulate_options or {})
     options["throw"] = False
-    options = forward_mode_adjoint(check_simulate_options(model, options))
+    options = forward_mode_adjoint(model, check_simulate_options(model, options))
     if covariance not in ("hac", "classical"):
         raise ValueError(f"covariance must be 'hac' or 'classical', got {covariance!r}")
     problem, methods, given, warmups, skips = _build_problem(
@@ -757,6 +756,8 @@ def _start_failure(model, space, runs, options, theta) -> str:
     values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(space.labels, p))
     reason = "the solver failed or the outputs are not finite"
     if isinstance(model, NonlinearHalfCar):
+        from .._simulate._nonlinear import simulate_nonlinear
+
         vehicle = space.apply(model, jnp.asarray(p))
         opts = {k: v for k, v in options.items() if k != "throw"}
         for r in runs:

@@ -19,7 +19,6 @@ not see (e.g. roll without a roll channel) get no value rather than an arbitrary
 
 import math
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -29,7 +28,6 @@ from .._models import NonlinearHalfCar
 from .._parameters import ParameterSpace
 from .._programs import stored_jit
 from .._simulate import linear_model_of, simulate
-from .._simulate._nonlinear import simulate_nonlinear
 
 __all__ = [
     "FitProblem",
@@ -145,6 +143,8 @@ def _simulate_channels(vehicle, road, channels, options, initial_state):
     if not isinstance(vehicle, NonlinearHalfCar):
         res = simulate(vehicle, road, outputs=channels, initial_state=initial_state, **options)
         return res.outputs, res.success
+    from .._simulate._nonlinear import simulate_nonlinear  # with diffrax, which only it needs
+
     res = simulate_nonlinear(vehicle, road, checks=False, initial_state=initial_state,
                              **options)  # fmt: skip
     rows = np.array([res.output_names.index(c) for c in channels], dtype=int)
@@ -406,8 +406,14 @@ def least_squares_objective(problem: FitProblem):
     return residuals
 
 
-def forward_mode_adjoint(options: dict) -> dict:
-    """Least squares builds forward-mode Jacobians; diffrax's default adjoint is reverse-only."""
+def forward_mode_adjoint(model, options: dict) -> dict:
+    """Least squares builds forward-mode Jacobians; diffrax's default adjoint is reverse-only.
+    Set where diffrax integrates (the nonlinear-geometry half car, `method="diffrax"`); the
+    exact path neither uses an adjoint nor imports diffrax."""
+    if not (isinstance(model, NonlinearHalfCar) or options.get("method") == "diffrax"):
+        return options
+    import diffrax
+
     options = dict(options)
     options.setdefault("adjoint", diffrax.ForwardMode())
     return options

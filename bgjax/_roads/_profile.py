@@ -7,9 +7,8 @@ times of the road's discontinuities. Nothing here knows about a vehicle beyond w
 are (wheelbase, which track).
 """
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -17,6 +16,9 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_positive, is_concrete, scalar
+
+if TYPE_CHECKING:  # diffrax is imported where it is used: the exact path never needs it
+    import diffrax
 
 
 class RoadProfile(eqx.Module):
@@ -188,7 +190,7 @@ class WheelInputs(eqx.Module):
         """Number of wheels."""
         return len(self.wheel_names)
 
-    def interpolation(self) -> diffrax.LinearInterpolation:
+    def interpolation(self) -> "diffrax.LinearInterpolation":
         """The piecewise-linear `z0(t)` of all wheels, as a `diffrax.LinearInterpolation`.
 
         **Returns:**
@@ -196,6 +198,8 @@ class WheelInputs(eqx.Module):
         A path whose `evaluate(t)` is `z0(t)` and `derivative(t)` is `ż0(t)`, each of shape
         `(n_wheels,)`, for `t` in `[ts[0], ts[-1]]`.
         """
+        import diffrax
+
         return diffrax.LinearInterpolation(ts=self.ts, ys=self.elevation)
 
 

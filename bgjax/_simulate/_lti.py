@@ -15,15 +15,17 @@ a `lax.scan` (or a parallel `lax.associative_scan`); no Python loop over time st
 """
 
 import functools
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._types import Array, ArrayLike, Bool, Float, as_float
+
+if TYPE_CHECKING:  # imported where it is used: the exact path never needs diffrax
+    import diffrax
 
 __all__ = ["foh_discretisation", "SimulationResult", "simulate_lti"]
 
@@ -377,15 +379,15 @@ def diffeqsolve_on_grid(
     ts: Float[Array, " T"],
     x0: Float[Array, " n"],
     *,
-    solver: diffrax.AbstractSolver | None = None,
+    solver: "diffrax.AbstractSolver | None" = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int | None = None,
-    adjoint: diffrax.AbstractAdjoint | None = None,
+    adjoint: "diffrax.AbstractAdjoint | None" = None,
     jump_ts: Float[Array, " J"] | None = None,
     every_sample_a_jump: bool = True,
-    event: diffrax.Event | None = None,
-) -> diffrax.Solution:
+    event: "diffrax.Event | None" = None,
+) -> "diffrax.Solution":
     """`diffrax.diffeqsolve` of `vector_field(t, x, args)` from `x0` over the uniform grid
     `ts`, saved at `ts`. The step-size controller's jump times are every sample (the
     piecewise-linear input's slope changes there) and `jump_ts`; with
@@ -395,6 +397,8 @@ def diffeqsolve_on_grid(
     wander at the `atol` level). Defaults: Tsit5, a PID controller at `rtol`/`atol`,
     `max_steps = 4·len(ts) + 4096`, recursive checkpointing; `throw=False`, so the caller reads
     `result`."""
+    import diffrax
+
     h = ts[1] - ts[0]
     if every_sample_a_jump:
         jumps = ts if jump_ts is None else jnp.sort(jnp.concatenate([ts, jump_ts]))
@@ -434,11 +438,11 @@ def simulate_lti(
     held: tuple[bool, ...],
     method: Literal["exact", "diffrax"] = "exact",
     scan: Literal["scan", "associative"] = "scan",
-    solver: diffrax.AbstractSolver | None = None,
+    solver: "diffrax.AbstractSolver | None" = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int | None = None,
-    adjoint: diffrax.AbstractAdjoint | None = None,
+    adjoint: "diffrax.AbstractAdjoint | None" = None,
     jump_ts: Float[Array, " J"] | None = None,
     unroll: int = 1,
     checkpoint_segment: int | None = None,
@@ -484,6 +488,8 @@ def simulate_lti(
             raise ValueError(f"unknown scan {scan!r}; use 'scan' or 'associative'")
         success = jnp.asarray(True)
     elif method == "diffrax":
+        import diffrax
+
         u_start = jnp.concatenate(inputs, axis=-1)
         u_end = jnp.concatenate([p if f else _next_sample(p) for p, f in zip(inputs, held)],
                                 axis=-1)  # fmt: skip

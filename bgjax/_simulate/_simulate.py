@@ -1,9 +1,8 @@
 """`simulate`: the one entry point of the simulation layer."""
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +12,9 @@ from .._programs import stored_jit
 from .._roads import WheelInputs
 from .._types import ArrayLike, as_float
 from ._lti import SimulationResult, simulate_lti
-from ._nonlinear import simulate_nonlinear
+
+if TYPE_CHECKING:  # imported where they are used: the exact path never needs diffrax
+    import diffrax
 
 __all__ = ["simulate", "linear_model_of"]
 
@@ -39,11 +40,11 @@ def simulate(
     outputs: Sequence[str] | None = None,
     method: Literal["auto", "exact", "diffrax"] = "auto",
     scan: Literal["scan", "associative"] = "scan",
-    solver: diffrax.AbstractSolver | None = None,
+    solver: "diffrax.AbstractSolver | None" = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int | None = None,
-    adjoint: diffrax.AbstractAdjoint | None = None,
+    adjoint: "diffrax.AbstractAdjoint | None" = None,
     checkpoint_segment: int | None = None,
     throw: bool = True,
 ) -> SimulationResult:
@@ -103,6 +104,8 @@ def _simulate(
             "adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=...)"
         )
     if isinstance(model, NonlinearHalfCar):
+        from ._nonlinear import simulate_nonlinear
+
         if method == "exact":
             raise ValueError(
                 "the nonlinear-geometry half car has no exact path; use method='auto' or 'diffrax'"
