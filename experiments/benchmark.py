@@ -727,7 +727,22 @@ def run_benchmark(config: BenchmarkConfig, *, progress: Callable[[str], None] = 
         fill = jax.jit(lambda: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), structure))
         buffers = paired_speedup(lambda: _block(fill()), lambda: _block(batched(car, batch)),
                                  pairs=config.repeats_slow)  # fmt: skip
+        # The loop a user would write instead of vmap: one record at a time, every result
+        # kept (its buffers are the batch's size in all, from the allocator's reused heap).
+        records = [jax.tree.map(lambda x, i=i: x[i], batch) for i in range(n)]
+
+        def loop_kept():
+            kept = [single(car, r) for r in records]
+            return _block(kept)
+
+        loop_kept()
+        loop = paired_speedup(loop_kept, lambda: _block(batched(car, batch)),
+                              pairs=config.repeats_slow, inner=1)  # fmt: skip
         results["vmap_vs_single_paired"] = {
+            "vs_loop_keeping_results": loop["speedup"],
+            "vs_loop_keeping_results_min": loop["ratio_min"],
+            "vs_loop_keeping_results_max": loop["ratio_max"],
+            "loop_keeping_results_per_profile_s": loop["fast_s"] / n,
             **pair,
             "n_profiles": n,
             "per_profile_ratio": pair["speedup"] / n,
@@ -1021,7 +1036,11 @@ def markdown_table(results: dict) -> str:
         f"{_fmt(vm['per_profile_ratio_min'])}–{_fmt(vm['per_profile_ratio_max'])}). Of the "
         f"batched call, filling its output buffers in fresh memory alone (what one profile, "
         f"its buffers reused in cache, does not pay) is {_fmt(100 * vm['output_buffers_share'])} % "
-        f"({_fmt(1e3 * vm['output_buffers_per_profile_s'])} ms per profile).",
+        f"({_fmt(1e3 * vm['output_buffers_per_profile_s'])} ms per profile). A loop over the "
+        f"records that keeps every result takes "
+        f"{_fmt(1e3 * vm['loop_keeping_results_per_profile_s'])} ms per profile; the batched "
+        f"call {_fmt(vm['vs_loop_keeping_results'])} x that loop's time (range "
+        f"{_fmt(vm['vs_loop_keeping_results_min'])}–{_fmt(vm['vs_loop_keeping_results_max'])}).",
         "",
         "| target | measured | status |",
         "|---|---:|---|",
