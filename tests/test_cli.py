@@ -324,7 +324,7 @@ def test_the_program_exits_with_its_output_flushed_and_its_exit_handlers_run(tmp
     assert done.returncode == 0, done.stderr
     template = json.loads(done.stdout)  # the whole template, not a truncated buffer
     assert template["model"] == "FullCar" and "m_s" in template["parameters"]
-    assert done.stderr.splitlines() == ["handler ran"]
+    assert done.stderr.splitlines()[-1:] == ["handler ran"]  # after any warning of JAX's
     failed = program("fit", str(tmp_path / "absent.csv"))
     assert failed.returncode == 2
     assert failed.stderr.splitlines()[0].startswith("error: ")

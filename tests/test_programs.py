@@ -57,6 +57,13 @@ def _programs_in(folder):
     return sorted(p.name for p in folder.glob("*.bin")) if folder.exists() else []
 
 
+def _run_script(script: str, *args, env: dict) -> None:
+    """`script` in a new Python process with `args` as its `sys.argv[1:]`; it must succeed."""
+    done = subprocess.run([sys.executable, "-c", script, *map(str, args)], env=env,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
 def test_off_by_default_nothing_is_written():
     assert bgjax.program_store() is None
     np.testing.assert_array_equal(_scaled(jnp.arange(3.0), 2.0), [0.0, 2.0, 4.0])
@@ -179,10 +186,7 @@ def test_a_new_process_loads_the_vehicle_programs_without_tracing(tmp_path):
     )
     env = dict(os.environ, JAX_PLATFORMS="cpu", EQX_ON_ERROR="nan")
     for mode in ("export", "load"):
-        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), mode,
-                               str(tmp_path / f"{mode}.npy")], env=env, capture_output=True,
-                              text=True, timeout=300)  # fmt: skip
-        assert done.returncode == 0, done.stderr[-3000:]
+        _run_script(script, tmp_path, mode, tmp_path / f"{mode}.npy", env=env)
     assert _programs_in(tmp_path / "programs")
     np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
 
@@ -236,10 +240,7 @@ def test_a_new_process_runs_the_kept_executable_of_a_program_with_lapack_kernels
     # Run-time checks as the command line has them (equinox's host callbacks cannot be kept).
     env = dict(os.environ, JAX_PLATFORMS="cpu", EQX_ON_ERROR="nan")
     for mode in ("export", "load"):
-        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), mode,
-                               str(tmp_path / f"{mode}.npy")], env=env, capture_output=True,
-                              text=True, timeout=300)  # fmt: skip
-        assert done.returncode == 0, done.stderr[-3000:]
+        _run_script(script, tmp_path, mode, tmp_path / f"{mode}.npy", env=env)
         assert len(_programs_in(tmp_path / "programs")) == 1
     np.testing.assert_array_equal(np.load(tmp_path / "export.npy"), np.load(tmp_path / "load.npy"))
 
@@ -275,10 +276,7 @@ def test_an_executable_kept_after_a_compilation_cache_hit_runs(tmp_path):
     )
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     for version, mode in [("a", "export"), ("b", "export"), ("b", "load")]:
-        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), version, mode,
-                               str(tmp_path / f"{version}{mode}.npy")], env=env,
-                              capture_output=True, text=True, timeout=300)  # fmt: skip
-        assert done.returncode == 0, done.stderr[-3000:]
+        _run_script(script, tmp_path, version, mode, tmp_path / f"{version}{mode}.npy", env=env)
     assert len(_programs_in(tmp_path / "programs")) == 2
     expected = np.load(tmp_path / "aexport.npy")
     np.testing.assert_array_equal(np.load(tmp_path / "bload.npy"), expected)
